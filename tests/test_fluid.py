@@ -177,7 +177,8 @@ def test_pair_functions_are_antisymmetric():
     for h, r_ab, v_ab, rho_a, rho_b, p_a, p_b, m_a, m_b, gw_ab in random_pairs(200):
         r2 = float(r_ab @ r_ab)
         rho_mean = 0.5 * (rho_a + rho_b)
-        pi_ab = monaghan_pi_ab(float(v_ab @ r_ab), r2, h, C0, rho_mean, prm.alpha, prm.beta)
+        inv_eta = 1.0 / (r2 + 0.01 * h * h)
+        pi_ab = monaghan_pi_ab(float(v_ab @ r_ab), inv_eta, h, C0, rho_mean, prm.alpha, prm.beta)
         # Pi depends on the pair only through v_ab . r_ab, r^2 and the pair means, all symmetric
         # in a and b, so Pi_ba = Pi_ab and one value serves both particles. Eq. (8) by hand:
         # Pi = (-alpha c mu + beta mu^2) / rho_mean, mu = h v.r / (r^2 + 0.01 h^2) when v.r < 0
@@ -197,14 +198,14 @@ def test_pair_functions_are_antisymmetric():
         np.testing.assert_allclose(f_ab, -f_ba, rtol=1e-15, atol=1e-15 * np.abs(f_ab).max())
         # laminar viscosity (Morris): m_a k_ab v_ab + m_b k_ba v_ba = 0, and k_ab <= 0 (it damps v_ab)
         r_dot_gw = float(r_ab @ gw_ab)  # (-r_ab) . (-gw_ab) is the same number
-        k_ab = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, r_dot_gw, r2, h)
-        k_ba = morris_viscosity_ab(m_a, prm.mu, prm.mu, rho_b, rho_a, r_dot_gw, r2, h)
+        k_ab = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, r_dot_gw, inv_eta)
+        k_ba = morris_viscosity_ab(m_a, prm.mu, prm.mu, rho_b, rho_a, r_dot_gw, inv_eta)
         assert k_ab <= 0.0
         np.testing.assert_allclose(m_a * k_ab * v_ab, -(m_b * k_ba * -v_ab), rtol=1e-15, atol=0.0)
         # density diffusion: V_a D_ab + V_b D_ba = 0 (volume-weighted antisymmetry), for both forms
         for hydro in (0.0, RHO0 * (-9.81 * r_ab[1]) / C0**2):
-            d_ab = density_diffusion_ab(rho_a, rho_b, m_b / rho_b, r_dot_gw, r2, hydro, prm.delta, h, C0)
-            d_ba = density_diffusion_ab(rho_b, rho_a, m_a / rho_a, r_dot_gw, r2, -hydro, prm.delta, h, C0)
+            d_ab = density_diffusion_ab(rho_a, rho_b, m_b / rho_b, r_dot_gw, inv_eta, hydro, prm.delta, h, C0)
+            d_ba = density_diffusion_ab(rho_b, rho_a, m_a / rho_a, r_dot_gw, inv_eta, -hydro, prm.delta, h, C0)
             assert abs(m_a / rho_a * d_ab + m_b / rho_b * d_ba) <= 1e-14 * abs(m_a / rho_a * d_ab) + 1e-300
         # continuity and energy: v_ba . grad W_ba = v_ab . grad W_ab (negation is exact), so each particle
         # gets the same pair term, with the other's mass: m_a e_ab = m_b e_ba (eq. 5 splits the

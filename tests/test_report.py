@@ -25,6 +25,29 @@ def run_dir(tmp_path_factory) -> Path:
     return out
 
 
+def test_animation_frames_drawn_during_the_run_show_the_snapshots(tmp_path):
+    """The frames drawn beside the solver, as the snapshots were written, are pixel for pixel the
+    frames drawn afterwards from the snapshot files with the same colour scale: each frame shows
+    its own snapshot's state, at its own time. And the run's animation was encoded from them."""
+    import numpy as np
+    from sphlab.io.snapshots import read_snapshot
+    from sphlab.simulation import Simulation
+    sim = Simulation(sphlab.load_case("dambreak", overrides=TINY), tmp_path / "db")
+    sim.run()
+    live = sim.frames
+    assert live is not None and live.field == "speed"
+    snaps, _ = plots.snapshot_times(sim.run_dir)
+    assert len(snaps) == 5 and sorted(live.pixels) == list(range(5))  # t = 0, 0.01, ..., 0.04
+    params, summary = plots.load_run(sim.run_dir)
+    again = plots.FrameRecorder(params, summary, live.field, live.limits)
+    for k, snap in enumerate(snaps):
+        t, _, fields = read_snapshot(snap)
+        again.add(k, t, fields)
+        assert np.array_equal(again.pixels[k], live.pixels[k]), f"frame {k}"
+    assert not np.array_equal(live.pixels[0], live.pixels[4])  # the water moved
+    assert plots.animation_path(sim.run_dir).stat().st_mtime >= snaps[-1].stat().st_mtime
+
+
 @pytest.fixture()
 def copy_dir(run_dir, tmp_path) -> Path:
     """A copy of the tiny run to change (the module's run stays as the run left it)."""

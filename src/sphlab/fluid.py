@@ -40,12 +40,43 @@ from .neighbours import REACH, CellGrid, block_row, cell_index
 from .particles import FLUID, VIRTUAL, WALL, Particles
 from .physics.continuity import continuity_ab, density_diffusion_ab
 from .physics.correction import invert_2x2
-from .physics.energy import energy_rate_ab
+from .physics.energy import energy_rate_ab, inv_r2_eta2
 from .physics.eos import tait_density, tait_pressure
 from .physics.momentum import pressure_ab
 from .physics.viscosity import monaghan_pi_ab, morris_viscosity_ab
 
 DENSITY_DIFFUSION = {"none": 0, "molteni_colagrossi": 1, "fourtakas": 2}
+
+
+@jit(inline=True)
+def neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, only_kind, skip_kind, with_self):
+    """The neighbours of particle ``a`` (positions in cell order) within the support, in the
+    order of the block walk: ``(near, count)``, ``near[:count]``. Only particles of kind
+    ``only_kind`` (-1: any) and not of kind ``skip_kind`` (-1: none); the particle itself (and
+    any particle at its very position) only ``with_self``.
+
+    The first half of every pair loop: the candidates of the block of cells are filtered here
+    without a branch, so that the second half, the arithmetic, runs over the neighbours alone
+    and vectorises (:data:`sphlab._jit.VECTORISE`)."""
+    n_candidates = 0
+    for dj in range(-REACH, REACH + 1):
+        lo, hi = block_row(cell_start, cell[a], nx, dj)
+        n_candidates += hi - lo
+    near = np.empty(n_candidates, np.int64)
+    count = 0
+    xa0 = x[a, 0]
+    xa1 = x[a, 1]
+    for dj in range(-REACH, REACH + 1):
+        lo, hi = block_row(cell_start, cell[a], nx, dj)
+        for b in range(lo, hi):
+            r0 = xa0 - x[b, 0]
+            r1 = xa1 - x[b, 1]
+            r2 = r0 * r0 + r1 * r1
+            keep = (r2 < support2) & ((r2 != 0.0) | with_self)
+            keep = keep & ((only_kind < 0) | (kind[b] == only_kind)) & (kind[b] != skip_kind)
+            near[count] = b
+            count += 1 if keep else 0
+    return near, count
 
 
 class FluidParams(NamedTuple):
@@ -239,7 +270,7 @@ def gather_state(perm, cell_of, x, v, rho, e, p, m, x0, v0, rho0, e0, acc, drho,
         volume[k] = m[a] / rho_k
 
 
-@jit(parallel=True)
+@jit(parallel=True, vectorise=True)
 def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, kernel, prm, wall_list, n_wall,
                        p_rho2, volume):
     """Pressure and density of the dummy wall particles that have fluid near (Adami, Hu & Adams
@@ -247,24 +278,23 @@ def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, kernel, prm, wa
     so each wall particle can write its own values at once."""
     literally(kernel)
     h = prm.h
+    support2 = prm.support_radius * prm.support_radius
     for i in prange(n_wall):
         a = wall_list[i]
         xa0 = x[a, 0]
         xa1 = x[a, 1]
+        near, count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, FLUID, -1, False)
         sum_w = 0.0
         sum_pw = 0.0
         sum_rgw = 0.0
-        for dj in range(-REACH, REACH + 1):
-            lo, hi = block_row(cell_start, cell[a], nx, dj)
-            for b in range(lo, hi):
-                if kind[b] != FLUID:
-                    continue
-                r0 = xa0 - x[b, 0]
-                r1 = xa1 - x[b, 1]
-                wab = kernel_w(kernel, np.sqrt(r0 * r0 + r1 * r1), h)
-                sum_w += wab
-                sum_pw += p[b] * wab
-                sum_rgw += rho[b] * (prm.gx * r0 + prm.gy * r1) * wab
+        for k in range(count):
+            b = near[k]
+            r0 = xa0 - x[b, 0]
+            r1 = xa1 - x[b, 1]
+            wab = kernel_w(kernel, np.sqrt(r0 * r0 + r1 * r1), h)
+            sum_w += wab
+            sum_pw += p[b] * wab
+            sum_rgw += rho[b] * (prm.gx * r0 + prm.gy * r1) * wab
         p_a = adami_wall_pressure(sum_pw, sum_rgw, sum_w)
         rho_a = tait_density(p_a, prm.rho0, prm.b, prm.gamma)
         p[a] = p_a
@@ -273,18 +303,20 @@ def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, kernel, prm, wa
         volume[a] = m[a] / rho_a
 
 
-@jit(parallel=True)
+@jit(parallel=True, vectorise=True)
 def fluid_moments_pass(x, rho, m, kind, cell, cell_start, nx, kernel, prm, fluid_list, n_fluid,
                        div_r, shepard, rho_cspm, cspm_inv):
-    """Sums over the SPH neighbours of each fluid particle: the free-surface indicator
-    div r = sum_b V_b (x_b - x_a) . grad_w_ab (Lee et al. 2008), the Shepard sum, the CSPM
-    density and the inverse CSPM moment matrix (Chen, Beraun & Carney 1999)."""
+    """Sums over the SPH neighbours of each fluid particle (itself included): the free-surface
+    indicator div r = sum_b V_b (x_b - x_a) . grad_w_ab (Lee et al. 2008), the Shepard sum, the
+    CSPM density and the inverse CSPM moment matrix (Chen, Beraun & Carney 1999)."""
     literally(kernel)
     h = prm.h
+    support2 = prm.support_radius * prm.support_radius
     for i in prange(n_fluid):
         a = fluid_list[i]
         xa0 = x[a, 0]
         xa1 = x[a, 1]
+        near, count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, -1, WALL, True)
         sum_w = 0.0
         sum_mw = 0.0
         div = 0.0
@@ -292,26 +324,23 @@ def fluid_moments_pass(x, rho, m, kind, cell, cell_start, nx, kernel, prm, fluid
         m01 = 0.0
         m10 = 0.0
         m11 = 0.0
-        for dj in range(-REACH, REACH + 1):
-            lo, hi = block_row(cell_start, cell[a], nx, dj)
-            for b in range(lo, hi):
-                if kind[b] == WALL:
-                    continue
-                r0 = xa0 - x[b, 0]
-                r1 = xa1 - x[b, 1]
-                r = np.sqrt(r0 * r0 + r1 * r1)
-                wab = kernel_w(kernel, r, h)
-                vb = m[b] / rho[b]
-                f = kernel_dwdr(kernel, r, h) / max(r, 1e-12 * h)
-                gw0 = f * r0
-                gw1 = f * r1
-                div -= vb * (r0 * gw0 + r1 * gw1)  # div r = sum_b V_b (x_b - x_a) . grad_w_ab
-                sum_w += vb * wab
-                sum_mw += m[b] * wab
-                m00 -= vb * gw0 * r0  # M_ij = sum_b V_b d_i W_ab (x_b - x_a)_j
-                m01 -= vb * gw0 * r1
-                m10 -= vb * gw1 * r0
-                m11 -= vb * gw1 * r1
+        for k in range(count):
+            b = near[k]
+            r0 = xa0 - x[b, 0]
+            r1 = xa1 - x[b, 1]
+            r = np.sqrt(r0 * r0 + r1 * r1)
+            wab = kernel_w(kernel, r, h)
+            vb = m[b] / rho[b]
+            f = kernel_dwdr(kernel, r, h) / max(r, 1e-12 * h)
+            gw0 = f * r0
+            gw1 = f * r1
+            div -= vb * (r0 * gw0 + r1 * gw1)  # div r = sum_b V_b (x_b - x_a) . grad_w_ab
+            sum_w += vb * wab
+            sum_mw += m[b] * wab
+            m00 -= vb * gw0 * r0  # M_ij = sum_b V_b d_i W_ab (x_b - x_a)_j
+            m01 -= vb * gw0 * r1
+            m10 -= vb * gw1 * r0
+            m11 -= vb * gw1 * r1
         div_r[a] = div
         shepard[a] = sum_w
         rho_cspm[a] = sum_mw / sum_w
@@ -360,18 +389,20 @@ def apply_fluid_moments(x, rho, rho0, p, m, free_surface, div_r, rho_cspm, plane
         volume[a] = m[a] / rho[a]
 
 
-@jit(parallel=True)
+@jit(parallel=True, vectorise=True)
 def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, shepard, cspm_inv, p_rho2,
                volume, drho, acc, de, fluid_list, n_fluid):
     """Continuity (eq. 3), momentum (eq. 4) and energy (eq. 5) rates of the fluid particles.
 
     ``terms`` (a compile-time constant, see :func:`terms_of`) says which optional terms the case
-    uses; the others are compiled out."""
+    uses; the others are compiled out. The repulsive force of the WALL particles (Lennard-Jones)
+    is summed while the neighbours are listed; the sums over the other neighbours vectorise."""
     literally(kernel)
     literally(terms)
     h = prm.h
     support2 = prm.support_radius * prm.support_radius
     hydro_factor = prm.rho0 / (prm.c0 * prm.c0) if prm.delta_form == 2 else 0.0
+    lj_walls = (terms & TERM_LENNARD_JONES) != 0
     for i in prange(n_fluid):
         a = fluid_list[i]
         xa0 = x[a, 0]
@@ -382,54 +413,59 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
         p_a = p[a]
         pr_a = p_rho2[a]
         use_cspm = (terms & TERM_CSPM) != 0 and shepard[a] < prm.cspm_threshold
-        drho_a = 0.0
         acc0 = 0.0
         acc1 = 0.0
+        if lj_walls:  # Liu & Liu (2003), eq. 4.93
+            near, count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, WALL, -1, False)
+            for k in range(count):
+                b = near[k]
+                r0 = xa0 - x[b, 0]
+                r1 = xa1 - x[b, 1]
+                f_lj = lennard_jones_ab(np.sqrt(r0 * r0 + r1 * r1), prm.lj_d, prm.lj_r0)
+                acc0 += f_lj * r0
+                acc1 += f_lj * r1
+        near, count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, -1,
+                                            WALL if lj_walls else -1, False)
+        drho_a = 0.0
         de_a = 0.0
         gp0 = 0.0  # CSPM: sum_b V_b (p_b - p_a) grad_w_ab
         gp1 = 0.0
-        for dj in range(-REACH, REACH + 1):
-            lo, hi = block_row(cell_start, cell[a], nx, dj)
-            for b in range(lo, hi):
-                r0 = xa0 - x[b, 0]
-                r1 = xa1 - x[b, 1]
-                r2 = r0 * r0 + r1 * r1
-                if r2 >= support2 or r2 == 0.0:  # beyond the support, or the particle itself
-                    continue
-                r = np.sqrt(r2)
-                if (terms & TERM_LENNARD_JONES) != 0 and kind[b] == WALL:
-                    f_lj = lennard_jones_ab(r, prm.lj_d, prm.lj_r0)  # Liu & Liu (2003), eq. 4.93
-                    acc0 += f_lj * r0
-                    acc1 += f_lj * r1
-                    continue
-                f = kernel_dwdr(kernel, r, h) / r
-                gw0 = f * r0  # grad_w_ab
-                gw1 = f * r1
-                v0 = va0 - v[b, 0]  # v_ab
-                v1 = va1 - v[b, 1]
-                m_b = m[b]
-                rho_b = rho[b]
-                v_dot_gw = v0 * gw0 + v1 * gw1
-                drho_a += continuity_ab(m_b, v_dot_gw)  # eq. (3)
-                if (terms & TERM_DENSITY_DIFFUSION) != 0 and kind[b] == FLUID:
-                    hydro = hydro_factor * (prm.gx * r0 + prm.gy * r1)
-                    drho_a += density_diffusion_ab(rho_a, rho_b, volume[b], r0 * gw0 + r1 * gw1, r2, hydro,
-                                                   prm.delta, h, prm.c0)
-                pi_ab = monaghan_pi_ab(v0 * r0 + v1 * r1, r2, h, prm.c0, 0.5 * (rho_a + rho_b),
-                                       prm.alpha, prm.beta)  # eq. (8)
-                if use_cspm:
-                    s_ab = m_b * pi_ab
-                    gp0 += volume[b] * (p[b] - p_a) * gw0
-                    gp1 += volume[b] * (p[b] - p_a) * gw1
-                else:
-                    s_ab = pressure_ab(m_b, pr_a, p_rho2[b], pi_ab)  # eq. (4)
-                acc0 -= s_ab * gw0
-                acc1 -= s_ab * gw1
-                if (terms & TERM_VISCOSITY) != 0:
-                    k_visc = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, r0 * gw0 + r1 * gw1, r2, h)
-                    acc0 += k_visc * v0
-                    acc1 += k_visc * v1
-                de_a += energy_rate_ab(m_b, pr_a, p_rho2[b], pi_ab, v_dot_gw)  # eq. (5)
+        for k in range(count):
+            b = near[k]
+            r0 = xa0 - x[b, 0]
+            r1 = xa1 - x[b, 1]
+            r2 = r0 * r0 + r1 * r1
+            r = np.sqrt(r2)
+            f = kernel_dwdr(kernel, r, h) / r
+            gw0 = f * r0  # grad_w_ab
+            gw1 = f * r1
+            v0 = va0 - v[b, 0]  # v_ab
+            v1 = va1 - v[b, 1]
+            m_b = m[b]
+            rho_b = rho[b]
+            v_dot_gw = v0 * gw0 + v1 * gw1
+            inv_eta = inv_r2_eta2(r2, h)
+            drho_a += continuity_ab(m_b, v_dot_gw)  # eq. (3)
+            if (terms & TERM_DENSITY_DIFFUSION) != 0:
+                hydro = hydro_factor * (prm.gx * r0 + prm.gy * r1)
+                fluid_b = 1.0 if kind[b] == FLUID else 0.0  # between fluid particles only
+                drho_a += fluid_b * density_diffusion_ab(rho_a, rho_b, volume[b], r0 * gw0 + r1 * gw1, inv_eta,
+                                                         hydro, prm.delta, h, prm.c0)
+            pi_ab = monaghan_pi_ab(v0 * r0 + v1 * r1, inv_eta, h, prm.c0, 0.5 * (rho_a + rho_b),
+                                   prm.alpha, prm.beta)  # eq. (8)
+            if use_cspm:
+                s_ab = m_b * pi_ab
+                gp0 += volume[b] * (p[b] - p_a) * gw0
+                gp1 += volume[b] * (p[b] - p_a) * gw1
+            else:
+                s_ab = pressure_ab(m_b, pr_a, p_rho2[b], pi_ab)  # eq. (4)
+            acc0 -= s_ab * gw0
+            acc1 -= s_ab * gw1
+            if (terms & TERM_VISCOSITY) != 0:
+                k_visc = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, r0 * gw0 + r1 * gw1, inv_eta)
+                acc0 += k_visc * v0
+                acc1 += k_visc * v1
+            de_a += energy_rate_ab(m_b, pr_a, p_rho2[b], pi_ab, v_dot_gw)  # eq. (5)
         if use_cspm:  # CSPM pressure gradient: -M^{-1} sum_b V_b (p_b - p_a) grad_w_ab / rho_a
             acc0 -= (cspm_inv[a, 0] * gp0 + cspm_inv[a, 1] * gp1) / rho_a
             acc1 -= (cspm_inv[a, 2] * gp0 + cspm_inv[a, 3] * gp1) / rho_a

@@ -51,13 +51,17 @@ DEFAULT_FIELD = {"plate": "T", "tank": "p", "dambreak": "speed"}
 """The field of ``sphlab plot --time`` and ``sphlab animate`` when ``--field`` is not given."""
 
 ANIMATION_NAME = "animation"
+ANIMATION_FRAMES = 30  # frames of the animation a run writes
 
 
 # -- run folder access -------------------------------------------------------------------------
 def _save(fig, path: Path, dpi: int = DPI) -> Path:
+    """Write the figure as PNG. Every figure here has a layout engine (constrained layout), so no
+    ``bbox_inches="tight"`` (which draws the figure a second time); zlib level 1 (the dam
+    break's fields figure: 14 % larger, 0.2 s less of its 1.3 s)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+        fig.savefig(tmp, dpi=dpi, format="png", pil_kwargs={"compress_level": 1})
     plt.close(fig)
     return path
 
@@ -465,17 +469,118 @@ def _write_mp4(path: Path, frames: list[np.ndarray], fps: int, exe: str) -> None
             raise RuntimeError(f"ffmpeg failed: {proc.stderr.decode(errors='replace').strip()[:200]}")
 
 
-def animate(run_dir: Path, field: str | None = None, *, max_frames: int = 30, fps: int = 8, dpi: int = 72,
-            fmt: str | None = None) -> Path:
+def frame_pick(n_snapshots: int, max_frames: int) -> np.ndarray:
+    """Indices of the snapshots an animation shows: at most ``max_frames``, evenly spaced, the
+    first and the last included."""
+    return np.unique(np.round(np.linspace(0, n_snapshots - 1, min(max_frames, n_snapshots))).astype(int))
+
+
+def animation_limits(params: dict, info: dict, field: str) -> tuple[float, float] | None:
+    """Colour limits of an animation known before the run, or None: for the dam break's speed,
+    0 to sqrt(2 g H), the speed of a free fall from the column height H (the flow stays below it)."""
+    if params.get("case") == "dambreak" and field == "speed":
+        height = info.get("column_height", params.get("geometry.column_height"))
+        if height:
+            return 0.0, float(math.sqrt(2.0 * params["physics.gravity"] * height))
+    return None
+
+
+class FrameRecorder:
+    """The frames of an animation, drawn one at a time as snapshots come (during a run, on the
+    output thread, or from the files afterwards), each at once turned into pixels.
+
+    The axes, walls and colour bar are drawn once, with the first frame; each frame then draws
+    only the particles and the title over that background (blitting), straight from the
+    arrays. Uses its own figure (no pyplot state), so it can draw on any one thread.
+    """
+
+    def __init__(self, params: dict, summary: dict, field: str, limits: tuple[float, float], dpi: int = 72,
+                 wanted: set[int] | None = None):
+        """``wanted``: the snapshot indices whose frames a run asks for (:meth:`add` is called
+        for those only)."""
+        self.wanted = wanted if wanted is not None else set()
+        self.params = params
+        self.summary = summary
+        self.case = params.get("case", "")
+        self.field = field
+        self.limits = limits
+        self.dpi = dpi
+        self.pixels: dict[int, np.ndarray] = {}  # snapshot index -> RGB frame
+        self._fig = None
+
+    def _setup(self, t: float, fields: dict) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        name = self.field
+        fluid0 = fields["kind"] == FLUID
+        dx = _spacing(self.summary, fields["x"][fluid0])
+        xlim, ylim = _frame_limits(self.params, self.case, fields["x"], dx)
+        aspect = (ylim[1] - ylim[0]) / max(xlim[1] - xlim[0], 1e-30)
+        width = 7.0
+        fig = Figure(figsize=(width, float(np.clip(width * aspect * 0.85 + 0.9, 2.4, 7.0))), dpi=self.dpi,
+                     layout="constrained")
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+        cmap = "inferno" if name == "T" else "plasma" if name == "speed" else "viridis"
+        self._sc = _scatter(ax, fields, name, field_label(name), cmap=cmap, vmin=self.limits[0],
+                            vmax=self.limits[1], dx=dx, marker="s" if self.case in ("plate", "tank") else "o")
+        self._title = ax.set_title(self._title_text(t))
+        self._sc.set_animated(True)
+        self._title.set_animated(True)
+        fig.canvas.draw()  # the layout and the background, once
+        fig.set_layout_engine("none")
+        self._background = fig.canvas.copy_from_bbox(fig.bbox)
+        self._ax = ax
+        self._fig = fig
+
+    def _title_text(self, t: float) -> str:
+        return f"{self.case}: {field_label(self.field)}, t = {t:.3f} s"
+
+    def add(self, index: int, t: float, fields: dict) -> None:
+        """Draw the frame of snapshot ``index`` (time ``t``, its arrays ``fields``)."""
+        if self._fig is None:
+            self._setup(t, fields)
+        fl = fields["kind"] == FLUID
+        self._sc.set_offsets(fields["x"][fl])
+        self._sc.set_array(field_values(fields, self.field)[fl])
+        self._title.set_text(self._title_text(t))
+        canvas = self._fig.canvas
+        canvas.restore_region(self._background)
+        self._ax.draw_artist(self._sc)
+        self._ax.draw_artist(self._title)
+        self.pixels[index] = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    def write(self, run_dir: Path, indices, *, fps: int = 8, fmt: str | None = None) -> Path:
+        """Encode the frames of the snapshots ``indices`` (in order) as ``plots/animation.mp4``
+        (imageio-ffmpeg installed, and ``fmt`` not "gif") or ``plots/animation.gif``."""
+        pixels = [self.pixels[int(k)] for k in indices]
+        exe = None if fmt == "gif" else _ffmpeg_exe()
+        suffix = ".mp4" if exe else ".gif"
+        path = Path(run_dir) / "plots" / f"{ANIMATION_NAME}{suffix}"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if exe:
+            _write_mp4(path, pixels, fps, exe)
+        else:
+            _write_gif(path, pixels, fps)
+        other = path.with_suffix(".gif" if suffix == ".mp4" else ".mp4")
+        if other.exists():  # one animation per run folder: drop one of the other format
+            other.unlink()
+        return path
+
+
+def animate(run_dir: Path, field: str | None = None, *, max_frames: int = ANIMATION_FRAMES, fps: int = 8, dpi: int = 72,
+            fmt: str | None = None, recorded: FrameRecorder | None = None) -> Path:
     """Animate the particles coloured by ``field`` over the run's snapshots (at most
-    ``max_frames`` of them, evenly spaced, first and last included; one colour scale for all).
+    ``max_frames`` of them, evenly spaced, first and last included; one colour scale for all:
+    the 1st to 99th percentile of the field over the frames).
 
     Writes ``plots/animation.mp4`` (imageio-ffmpeg installed) or ``plots/animation.gif``;
     ``fmt="gif"`` forces the GIF. Every frame shows the simulated time. Returns the path.
 
-    The axes, walls and colour bar are drawn once; each frame then draws only the particles and
-    the title over that background (blitting), straight from the snapshot arrays, and the frames
-    go to the GIF or MP4 encoder as pixel arrays.
+    ``recorded``: frames a run drew while it ran (:class:`FrameRecorder`); used when it holds
+    every frame this call would draw, in the same field and size.
     """
     run_dir = Path(run_dir)
     params, summary = load_run(run_dir)
@@ -483,55 +588,19 @@ def animate(run_dir: Path, field: str | None = None, *, max_frames: int = 30, fp
     snaps, times = snapshot_times(run_dir)
     if not snaps:
         raise CaseError(f"{run_dir} has no snapshots")
-    pick = np.unique(np.round(np.linspace(0, len(snaps) - 1, min(max_frames, len(snaps)))).astype(int))
+    pick = frame_pick(len(snaps), max_frames)
+    if (recorded is not None and recorded.dpi == dpi and (field is None or field == recorded.field)
+            and all(int(k) in recorded.pixels for k in pick)):
+        return recorded.write(run_dir, pick, fps=fps, fmt=fmt)
     frames = [read_snapshot(snaps[k]) for k in pick]
     first = frames[0][2]
     name = field or default_field(case, first)
     field_values(first, name)  # fails early, with the list of fields, on a wrong name
-    fluid0 = first["kind"] == FLUID
-    dx = _spacing(summary, first["x"][fluid0])
-    xlim, ylim = _frame_limits(params, case, first["x"], dx)
     everything = np.concatenate([field_values(f, name)[f["kind"] == FLUID] for _, _, f in frames])
-    vmin, vmax = _limits(everything, 1.0, 99.0)
-    aspect = (ylim[1] - ylim[0]) / max(xlim[1] - xlim[0], 1e-30)
-    width = 7.0
-    fig, ax = plt.subplots(figsize=(width, float(np.clip(width * aspect * 0.85 + 0.9, 2.4, 7.0))),
-                           layout="constrained", dpi=dpi)
-    ax.set_xlim(*xlim)
-    ax.set_ylim(*ylim)
-    cmap = "inferno" if name == "T" else "plasma" if name == "speed" else "viridis"
-    sc = _scatter(ax, first, name, field_label(name), cmap=cmap, vmin=vmin, vmax=vmax, dx=dx,
-                  marker="s" if case in ("plate", "tank") else "o")
-    title = ax.set_title(f"{case}: {field_label(name)}, t = {frames[0][0]:.3f} s")
-    sc.set_animated(True)
-    title.set_animated(True)
-    fig.canvas.draw()  # the layout and the background, once
-    fig.set_layout_engine("none")
-    background = fig.canvas.copy_from_bbox(fig.bbox)
-    pixels = []
-    for t, _, f in frames:
-        fl = f["kind"] == FLUID
-        sc.set_offsets(f["x"][fl])
-        sc.set_array(field_values(f, name)[fl])
-        title.set_text(f"{case}: {field_label(name)}, t = {t:.3f} s")
-        fig.canvas.restore_region(background)
-        ax.draw_artist(sc)
-        ax.draw_artist(title)
-        pixels.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
-    plt.close(fig)
-
-    exe = None if fmt == "gif" else _ffmpeg_exe()
-    suffix = ".mp4" if exe else ".gif"
-    path = run_dir / "plots" / f"{ANIMATION_NAME}{suffix}"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if exe:
-        _write_mp4(path, pixels, fps, exe)
-    else:
-        _write_gif(path, pixels, fps)
-    other = run_dir / "plots" / f"{ANIMATION_NAME}{'.gif' if suffix == '.mp4' else '.mp4'}"
-    if other.exists():  # one animation per run folder: drop one of the other format
-        other.unlink()
-    return path
+    recorder = FrameRecorder(params, summary, name, _limits(everything, 1.0, 99.0), dpi=dpi)
+    for k, (t, _, f) in zip(pick, frames):
+        recorder.add(int(k), t, f)
+    return recorder.write(run_dir, pick, fps=fps, fmt=fmt)
 
 
 def animation_path(run_dir: Path) -> Path | None:

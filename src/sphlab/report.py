@@ -235,8 +235,11 @@ def _strict() -> bool:
     return os.environ.get(STRICT_ENV, "") not in ("", "0")
 
 
-def after_run(run_dir: str | Path, *, figures: bool = True, log: Callable[[str], None] | None = None) -> None:
-    """End-of-run outputs: the animation (cases that move, when figures are drawn) and the report.
+def after_run(run_dir: str | Path, *, figures: bool = True, log: Callable[[str], None] | None = None,
+              recorded=None) -> None:
+    """End-of-run outputs: the animation (cases that move, when figures are drawn; from the
+    frames ``recorded`` during the run where it holds them all, see
+    :func:`sphlab.plots.animate`) and the report.
 
     Called by the simulation after the figures; a failure here is a warning, never a failed run
     (unless the environment variable :data:`STRICT_ENV` is set: then it raises).
@@ -250,7 +253,7 @@ def after_run(run_dir: str | Path, *, figures: bool = True, log: Callable[[str],
     if figures and case in ANIMATED_CASES:
         try:
             from .plots import animate
-            animate(run_dir)
+            animate(run_dir, recorded=recorded)
         except Exception as exc:  # a missing animation must not fail a finished run
             if _strict():
                 raise

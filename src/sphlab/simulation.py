@@ -215,6 +215,8 @@ class Simulation:
         self._wall_before = 0.0  # wall time of the earlier sessions of a resumed run
         self._stepping_before = 0.0
         self._outputs: BackgroundOutputs | None = None  # VTK files and the plotting import, beside the solver
+        self._frames = False  # the snapshots go to the animation's frame recorder too
+        self.frames = None  # that recorder (sphlab.plots.FrameRecorder), once the run has ended
 
     # -- set-up --------------------------------------------------------------------------------
     def warn(self, message: str) -> None:
@@ -371,6 +373,29 @@ class Simulation:
         p = self.particles
         return int(1.1 * (sum(a.nbytes for a in p.arrays().values()) + 4 * 8 * p.n)) + 65536
 
+    def _frame_recorder(self):
+        """The recorder of the animation's frames, drawn beside the solver as the snapshots are
+        written (cases with an animation whose colour scale is known before the run), or None.
+        It draws the snapshots that the animation of the whole run shows. Made on the output
+        thread (it loads the plotting library)."""
+        from .plots import ANIMATION_FRAMES, FrameRecorder, animation_limits, default_field, frame_pick
+        params = dict(self.case.params, case=self.case.name)
+        field = default_field(self.case.name)
+        limits = animation_limits(params, self.case.info, field)
+        if limits is None:
+            return None
+        wanted = {int(k) for k in frame_pick(self._expected_snapshots(), ANIMATION_FRAMES)}
+        return FrameRecorder(params, {"info": self.case.info}, field, limits, wanted=wanted)
+
+    def _expected_snapshots(self) -> int:
+        """The number of snapshots of a run to t_end (the loop's schedule: t = 0, every
+        output_every before t_end, t_end)."""
+        every, t_end = self.case.output_every, self.case.t_end
+        n = 1
+        while n < 10_000_000 and min(every * n, t_end) < t_end:
+            n += 1
+        return n + 1
+
     def write_snapshot(self) -> None:
         """Snapshot of the current state: its fields and a copy of the particles are taken here,
         the file is written beside the solver (:mod:`sphlab.io.background`)."""
@@ -382,8 +407,12 @@ class Simulation:
             if self._outputs is None:
                 write_snapshot(self.run_dir, self.snapshot_index, self.t, self.steps, self.particles, extra=extra)
             else:
-                args = (self.run_dir, self.snapshot_index, self.t, self.steps, self.particles.copy())
-                self._outputs.snapshot(lambda: write_snapshot(*args, extra=extra), target)
+                copy = self.particles.copy()
+                args = (self.run_dir, self.snapshot_index, self.t, self.steps, copy)
+                frame = None
+                if self._frames:
+                    frame = (self.snapshot_index, self.t, {"x": copy.x, "kind": copy.kind, "v": copy.v, **extra})
+                self._outputs.snapshot(lambda: write_snapshot(*args, extra=extra), target, frame)
         self.snapshot_index += 1
 
     def _raise_output_failure(self) -> None:
@@ -643,8 +672,11 @@ class Simulation:
                 self.warn(message)
             if not _jit.is_cached():
                 self.log("compiling kernels, first run only ...")
+            from .report import ANIMATED_CASES
+            plots = bool(case.params.get("output.plots", False))
+            self._frames = plots and case.name in ANIMATED_CASES
             self._outputs = BackgroundOutputs(self.run_dir, vtk=bool(case.params.get("output.vtk", False)),
-                                              plots=bool(case.params.get("output.plots", False)))
+                                              plots=plots, animation=self._frame_recorder if self._frames else None)
             if not resuming:
                 case.definition.on_start(self)
                 self.write_snapshot()
@@ -891,7 +923,16 @@ class Simulation:
                     warnings.simplefilter("ignore")
                     self.case.definition.plots(self.run_dir)
             from .report import after_run  # the animation (cases that move) and report.html
-            after_run(self.run_dir, figures=self.case.params.get("output.plots", False), log=self.log)
+            recorded = None
+            if self._outputs is not None:
+                if self._outputs.animation_failed is not None:
+                    exc = self._outputs.animation_failed
+                    self.log(f"warning: the animation's frames were not drawn during the run "
+                             f"({exc.__class__.__name__}: {exc}); drawing them from the snapshots")
+                else:
+                    recorded = self.frames = self._outputs.animation
+            after_run(self.run_dir, figures=self.case.params.get("output.plots", False), log=self.log,
+                      recorded=recorded)
 
     def _progress_bar(self):
         if not self.progress or not sys.stderr.isatty():

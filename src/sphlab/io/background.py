@@ -3,8 +3,8 @@ the end of the run would otherwise wait for.
 
 The compiled time loop releases Python's lock (``nogil``), so this thread runs on another core
 while the solver steps: it loads the plotting library early (a few tenths of a second at the end
-otherwise), writes each snapshot (a copy of the state, taken on the run's thread) and then its
-ParaView file. A snapshot's write is mostly waiting for the disk (its two fsyncs: 47 of the 53 ms
+otherwise), writes each snapshot (a copy of the state, taken on the run's thread), then its
+ParaView file, and draws the snapshot's frame of the animation (cases that have one). A snapshot's write is mostly waiting for the disk (its two fsyncs: 47 of the 53 ms
 of a dam-break snapshot), which the solver no longer waits for. Jobs run in order; after a failed
 snapshot no later one is written, and the run's thread raises the failure (with the file's name)
 at its next snapshot, checkpoint or the end. The run waits for every job before its final figures
@@ -25,21 +25,34 @@ def _load_plotting() -> None:
 class BackgroundOutputs:
     """Jobs of one run folder, done in order on one thread."""
 
-    def __init__(self, run_dir: Path, *, vtk: bool, plots: bool):
+    def __init__(self, run_dir: Path, *, vtk: bool, plots: bool, animation: Callable[[], object] | None = None):
+        """``animation``: makes the :class:`~sphlab.plots.FrameRecorder` that draws the frames
+        (called on the output thread, after the plotting library is loaded)."""
         self.run_dir = Path(run_dir)
         self.vtk = vtk
         self.vtk_written: dict[str, tuple[float, str]] = {}
+        self.animation = None  # the FrameRecorder, once made
+        self.animation_failed: BaseException | None = None
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sphlab-outputs")
         self._jobs: list[Future] = []
         self.failed: tuple[Path, BaseException] | None = None  # the first snapshot that could not be written
         if plots:
             self._jobs.append(self._pool.submit(_load_plotting))
+            if animation is not None:
+                self._jobs.append(self._pool.submit(self._make_animation, animation))
 
-    def snapshot(self, write: Callable[[], Path], path: Path) -> None:
-        """Write a snapshot (``write()`` writes the file ``path``), then its ParaView file."""
-        self._jobs.append(self._pool.submit(self._snapshot, write, Path(path)))
+    def _make_animation(self, make: Callable[[], object]) -> None:
+        try:
+            self.animation = make()
+        except Exception as exc:  # no frames: the end of the run draws the animation from the files
+            self.animation_failed = exc
 
-    def _snapshot(self, write: Callable[[], Path], path: Path) -> None:
+    def snapshot(self, write: Callable[[], Path], path: Path, frame: tuple | None = None) -> None:
+        """Write a snapshot (``write()`` writes the file ``path``), then its ParaView file and
+        its animation frame (``frame`` = (index, t, fields))."""
+        self._jobs.append(self._pool.submit(self._snapshot, write, Path(path), frame))
+
+    def _snapshot(self, write: Callable[[], Path], path: Path, frame: tuple | None) -> None:
         if self.failed is not None:
             return
         try:
@@ -50,6 +63,12 @@ class BackgroundOutputs:
         if self.vtk:
             from .export import write_vtu
             self.vtk_written[path.name] = write_vtu(self.run_dir, path)
+        if (frame is not None and self.animation is not None and self.animation_failed is None
+                and frame[0] in self.animation.wanted):
+            try:
+                self.animation.add(*frame)
+            except Exception as exc:  # a frame that cannot be drawn is drawn again from the files
+                self.animation_failed = exc
 
     def close_snapshots(self) -> None:
         """Wait until every job queued so far has run (errors stay with their jobs)."""

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from .._jit import jit
-from .energy import ETA2_FACTOR
 
 
 @jit(inline=True)
@@ -13,7 +12,7 @@ def continuity_ab(m_b, v_ab_dot_grad_w):
 
 
 @jit(inline=True)
-def density_diffusion_ab(rho_a, rho_b, volume_b, r_dot_grad_w, r2, hydrostatic_ab, delta, h, c0):
+def density_diffusion_ab(rho_a, rho_b, volume_b, r_dot_grad_w, inv_r2_eta2, hydrostatic_ab, delta, h, c0):
     """Density diffusion (delta-SPH) summand:
 
         D_a = delta h c0 sum_b 2 (rho_a - rho_b - rho^H_ab) (r_ab . grad_w_ab) / (r_ab^2 + 0.01 h^2) V_b
@@ -21,6 +20,6 @@ def density_diffusion_ab(rho_a, rho_b, volume_b, r_dot_grad_w, r2, hydrostatic_a
     With rho^H_ab = 0 this is Molteni & Colagrossi (2009, eq. 9); with the hydrostatic density
     difference rho^H_ab = rho0 (g . r_ab) / c0^2 (linearised) it is Fourtakas et al. (2019, eq. 13),
     which leaves a hydrostatic density field untouched (the Molteni-Colagrossi form diffuses the
-    hydrostatic density gradient and biases the floor pressure).
+    hydrostatic density gradient and biases the floor pressure). ``inv_r2_eta2`` = 1 / (r_ab^2 + 0.01 h^2).
     """
-    return delta * h * c0 * 2.0 * (rho_a - rho_b - hydrostatic_ab) * r_dot_grad_w / (r2 + ETA2_FACTOR * h * h) * volume_b
+    return delta * h * c0 * 2.0 * (rho_a - rho_b - hydrostatic_ab) * r_dot_grad_w * inv_r2_eta2 * volume_b

@@ -17,6 +17,13 @@ ETA2_FACTOR = 0.01  # eta^2 = 0.01 h^2 (Monaghan 1992)
 
 
 @jit(inline=True)
+def inv_r2_eta2(r2, h):
+    """1 / (r_ab^2 + eta^2), eta^2 = 0.01 h^2: the denominator that artificial viscosity (eq. 8),
+    laminar viscosity and density diffusion share, computed once per pair."""
+    return 1.0 / (r2 + ETA2_FACTOR * h * h)
+
+
+@jit(inline=True)
 def conduction_weight(volume_b, r_dot_grad_w, r2, h, diffusivity):
     """Weight k_ab of eq. (12) so that dT_a/dt = sum_b k_ab (T_a - T_b).
 
