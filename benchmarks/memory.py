@@ -53,7 +53,7 @@ def measure(n_target: int, integrator: str, timeout: float = 1800.0) -> dict[str
 
 
 def run(args) -> list[dict[str, Any]]:
-    integrator = "symplectic"  # the dam break's default; it keeps the step's start state too
+    integrator = "predictor_corrector"  # the fluid cases' default (it keeps the step's start state too)
     runs = []
     for k in range(args.repeat):
         log(f"memory: N ~ {args.memory_size}, run {k + 1}/{args.repeat}")
