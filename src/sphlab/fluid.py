@@ -49,20 +49,16 @@ DENSITY_DIFFUSION = {"none": 0, "molteni_colagrossi": 1, "fourtakas": 2}
 
 
 @jit(inline=True)
-def neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, only_kind, skip_kind, with_self):
+def neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, only_kind, skip_kind, with_self, near):
     """The neighbours of particle ``a`` (positions in cell order) within the support, in the
-    order of the block walk: ``(near, count)``, ``near[:count]``. Only particles of kind
-    ``only_kind`` (-1: any) and not of kind ``skip_kind`` (-1: none); the particle itself (and
-    any particle at its very position) only ``with_self``.
+    order of the block walk, written to ``near`` (wide enough for every candidate of the block,
+    see :func:`near_buffer`); returns their count. Only particles of kind ``only_kind`` (-1:
+    any) and not of kind ``skip_kind`` (-1: none); the particle itself (and any particle at its
+    very position) only ``with_self``.
 
     The first half of every pair loop: the candidates of the block of cells are filtered here
     without a branch, so that the second half, the arithmetic, runs over the neighbours alone
     and vectorises (:data:`sphlab._jit.VECTORISE`)."""
-    n_candidates = 0
-    for dj in range(-REACH, REACH + 1):
-        lo, hi = block_row(cell_start, cell[a], nx, dj)
-        n_candidates += hi - lo
-    near = np.empty(n_candidates, np.int64)
     count = 0
     xa0 = x[a, 0]
     xa1 = x[a, 1]
@@ -76,7 +72,19 @@ def neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, only_kind,
             keep = keep & ((only_kind < 0) | (kind[b] == only_kind)) & (kind[b] != skip_kind)
             near[count] = b
             count += 1 if keep else 0
-    return near, count
+    return count
+
+
+@jit(inline=True)
+def near_buffer(near, most_in_cell, n):
+    """One row per thread for :func:`neighbours_in_support` (row ``numba.get_thread_id()``),
+    each wide enough for every candidate of a block of cells (at most (2 REACH + 1)^2 times the
+    fullest cell, at most the ``n`` particles): ``near`` (the work array, reused call after
+    call: no allocation per particle) when it is, else a wider one for this call."""
+    need = min((2 * REACH + 1) * (2 * REACH + 1) * most_in_cell[0], n)
+    if need <= near.shape[1]:
+        return near
+    return np.empty((near.shape[0], need), np.int64)
 
 
 class FluidParams(NamedTuple):
@@ -165,18 +173,24 @@ class Work(NamedTuple):
     rho_cspm: np.ndarray  # CSPM density (fluid)
     cspm_inv: np.ndarray  # (n, 4) inverse CSPM moment matrix (fluid)
     identity: np.ndarray  # 0, 1, ..., n - 1: the particles' own order
+    near: np.ndarray  # (threads, width) neighbour lists of the pair loops, one row per thread
+    most_in_cell: np.ndarray  # (1,) the most particles in one cell (bounds a block's candidates)
+
+
+NEAR_WIDTH = 256  # candidates per block the neighbour lists hold without a wider buffer (~40 usual)
 
 
 def work_arrays(n: int, ncell: int) -> Work:
     return Work(np.zeros(n, np.int64), np.zeros(ncell + 1, np.int64), np.zeros(ncell + 1, np.int64),
                 np.zeros(ncell, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
                 np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n), np.zeros((n, 4)),
-                np.arange(n, dtype=np.int64))
+                np.arange(n, dtype=np.int64), np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH), np.int64),
+                np.zeros(1, np.int64))
 
 
 @jit()
 def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell_start, fluid_start, fill,
-                 perm, fluid_list, wall_list):
+                 perm, fluid_list, wall_list, most_in_cell):
     """Counting sort of the particles into cells, in the stable (cell, index) order whatever the
     order they come in: ``perm[k]`` is the particle that goes to position k. Also lists the fluid
     particles and the dummy particles that have fluid in their block of cells (the others see no
@@ -191,10 +205,13 @@ def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell
         cell_start[c + 1] += 1
         if kind[a] == FLUID:
             fluid_start[c + 1] += 1
+    most = 0
     for c in range(ncell):
+        most = max(most, cell_start[c + 1])
         cell_start[c + 1] += cell_start[c]
         fluid_start[c + 1] += fluid_start[c]
         fill[c] = cell_start[c]
+    most_in_cell[0] = most
     for a in range(n):
         c = cell_of[a]
         perm[fill[c]] = a
@@ -272,7 +289,7 @@ def gather_state(perm, cell_of, x, v, rho, e, p, m, x0, v0, rho0, e0, acc, drho,
 
 @jit(parallel=True, vectorise=True)
 def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, kernel, prm, wall_list, n_wall,
-                       p_rho2, volume):
+                       p_rho2, volume, near):
     """Pressure and density of the dummy wall particles that have fluid near (Adami, Hu & Adams
     2012, eq. 27, and the Tait equation solved for rho): a gather over fluid neighbours only,
     so each wall particle can write its own values at once."""
@@ -283,12 +300,13 @@ def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, kernel, prm, wa
         a = wall_list[i]
         xa0 = x[a, 0]
         xa1 = x[a, 1]
-        near, count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, FLUID, -1, False)
+        row = near[numba.get_thread_id()]
+        count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, FLUID, -1, False, row)
         sum_w = 0.0
         sum_pw = 0.0
         sum_rgw = 0.0
         for k in range(count):
-            b = near[k]
+            b = row[k]
             r0 = xa0 - x[b, 0]
             r1 = xa1 - x[b, 1]
             wab = kernel_w(kernel, np.sqrt(r0 * r0 + r1 * r1), h)
@@ -305,7 +323,7 @@ def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, kernel, prm, wa
 
 @jit(parallel=True, vectorise=True)
 def fluid_moments_pass(x, rho, m, kind, cell, cell_start, nx, kernel, prm, fluid_list, n_fluid,
-                       div_r, shepard, rho_cspm, cspm_inv):
+                       div_r, shepard, rho_cspm, cspm_inv, near):
     """Sums over the SPH neighbours of each fluid particle (itself included): the free-surface
     indicator div r = sum_b V_b (x_b - x_a) . grad_w_ab (Lee et al. 2008), the Shepard sum, the
     CSPM density and the inverse CSPM moment matrix (Chen, Beraun & Carney 1999)."""
@@ -316,7 +334,8 @@ def fluid_moments_pass(x, rho, m, kind, cell, cell_start, nx, kernel, prm, fluid
         a = fluid_list[i]
         xa0 = x[a, 0]
         xa1 = x[a, 1]
-        near, count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, -1, WALL, True)
+        row = near[numba.get_thread_id()]
+        count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, -1, WALL, True, row)
         sum_w = 0.0
         sum_mw = 0.0
         div = 0.0
@@ -325,7 +344,7 @@ def fluid_moments_pass(x, rho, m, kind, cell, cell_start, nx, kernel, prm, fluid
         m10 = 0.0
         m11 = 0.0
         for k in range(count):
-            b = near[k]
+            b = row[k]
             r0 = xa0 - x[b, 0]
             r1 = xa1 - x[b, 1]
             r = np.sqrt(r0 * r0 + r1 * r1)
@@ -391,7 +410,7 @@ def apply_fluid_moments(x, rho, rho0, p, m, free_surface, div_r, rho_cspm, plane
 
 @jit(parallel=True, vectorise=True)
 def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, shepard, cspm_inv, p_rho2,
-               volume, drho, acc, de, fluid_list, n_fluid):
+               volume, drho, acc, de, fluid_list, n_fluid, near):
     """Continuity (eq. 3), momentum (eq. 4) and energy (eq. 5) rates of the fluid particles.
 
     ``terms`` (a compile-time constant, see :func:`terms_of`) says which optional terms the case
@@ -413,25 +432,26 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
         p_a = p[a]
         pr_a = p_rho2[a]
         use_cspm = (terms & TERM_CSPM) != 0 and shepard[a] < prm.cspm_threshold
+        row = near[numba.get_thread_id()]
         acc0 = 0.0
         acc1 = 0.0
         if lj_walls:  # Liu & Liu (2003), eq. 4.93
-            near, count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, WALL, -1, False)
+            count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, WALL, -1, False, row)
             for k in range(count):
-                b = near[k]
+                b = row[k]
                 r0 = xa0 - x[b, 0]
                 r1 = xa1 - x[b, 1]
                 f_lj = lennard_jones_ab(np.sqrt(r0 * r0 + r1 * r1), prm.lj_d, prm.lj_r0)
                 acc0 += f_lj * r0
                 acc1 += f_lj * r1
-        near, count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, -1,
-                                            WALL if lj_walls else -1, False)
+        count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, -1,
+                                      WALL if lj_walls else -1, False, row)
         drho_a = 0.0
         de_a = 0.0
         gp0 = 0.0  # CSPM: sum_b V_b (p_b - p_a) grad_w_ab
         gp1 = 0.0
         for k in range(count):
-            b = near[k]
+            b = row[k]
             r0 = xa0 - x[b, 0]
             r1 = xa1 - x[b, 1]
             r2 = r0 * r0 + r1 * r1
@@ -484,7 +504,7 @@ def sort_into(src, dst, w, grid_origin, cell_size, nx, ny, prm, reset_walls=True
     adami = prm.wall_model == WALL_ADAMI
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     n_fluid, n_wall = sort_by_cell(src.x, src.kind, src.index, grid_origin, cell_size, nx, ny, adami, w.cell_of, w.cell_start, w.fluid_start,
-                                   w.fill, w.perm, w.fluid_list, w.wall_list)
+                                   w.fill, w.perm, w.fluid_list, w.wall_list, w.most_in_cell)
     gather_state(w.perm, w.cell_of, src.x, src.v, src.rho, src.e, src.p, src.m, src.x0, src.v0, src.rho0,
                  src.e0, src.acc, src.drho, src.de, src.kind, src.index, src.free_surface,
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x0, dst.v0, dst.rho0, dst.e0, dst.acc,
@@ -499,16 +519,17 @@ def evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes):
     where CSPM or the free surface need them, then the rates."""
     literally(kernel)
     literally(terms)
+    near = near_buffer(w.near, w.most_in_cell, s.x.shape[0])
     if n_wall > 0:
         wall_pressure_pass(s.x, s.rho, s.p, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.wall_list,
-                           n_wall, w.p_rho2, w.volume)
+                           n_wall, w.p_rho2, w.volume, near)
     if prm.fluid_pass:
         fluid_moments_pass(s.x, s.rho, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
-                           n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv)
+                           n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
         apply_fluid_moments(s.x, s.rho, s.rho0, s.p, s.m, s.free_surface, w.div_r, w.rho_cspm, planes, prm,
                             w.fluid_list, n_fluid, w.p_rho2, w.volume)
     rates_pass(s.x, s.v, s.rho, s.p, s.m, s.kind, s.cell, w.cell_start, nx, kernel, terms, prm, w.shepard,
-               w.cspm_inv, w.p_rho2, w.volume, s.drho, s.acc, s.de, w.fluid_list, n_fluid)
+               w.cspm_inv, w.p_rho2, w.volume, s.drho, s.acc, s.de, w.fluid_list, n_fluid, near)
 
 
 @jit()
@@ -519,7 +540,8 @@ def sort_particles_into(x, v, rho, e, p, m, kind, free_surface, acc, drho, de, d
     adami = prm.wall_model == WALL_ADAMI
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     n_fluid, n_wall = sort_by_cell(x, kind, w.identity, grid_origin, cell_size, nx, ny, adami, w.cell_of,
-                                   w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list)
+                                   w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
+                                   w.most_in_cell)
     gather_state(w.perm, w.cell_of, x, v, rho, e, p, m, x, v, rho, e, acc, drho, de, kind, w.identity, free_surface,
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x0, dst.v0, dst.rho0, dst.e0, dst.acc,
                  dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
@@ -634,8 +656,9 @@ def evaluate_once(x, v, rho, p, m, e, kind, free_surface, acc_out, drho_out, de_
     n_fluid, n_wall = sort_particles_into(x, v, rho, e, p, m, kind, free_surface, acc_out, drho_out, de_out, s, w,
                                           grid_origin, cell_size, nx, ny, prm, not moments)
     if moments:
+        near = near_buffer(w.near, w.most_in_cell, s.x.shape[0])
         fluid_moments_pass(s.x, s.rho, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
-                           n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv)
+                           n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
     else:
         evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
     for k in range(s.x.shape[0]):
