@@ -181,8 +181,10 @@ NEAR_WIDTH = 256  # candidates per block the neighbour lists hold without a wide
 
 
 def work_arrays(n: int, ncell: int) -> Work:
-    return Work(np.zeros(n, np.int64), np.zeros(ncell + 1, np.int64), np.zeros(ncell + 1, np.int64),
-                np.zeros(ncell, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
+    """The work arrays; the per-cell ones in 4 bytes (a grid can have 10 cells per particle)."""
+    per_cell = np.int32 if n < 2**31 - 1 else np.int64
+    return Work(np.zeros(n, np.int64), np.zeros(ncell + 1, per_cell), np.zeros(ncell + 1, per_cell),
+                np.zeros(ncell, per_cell), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
                 np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n), np.zeros((n, 4)),
                 np.arange(n, dtype=np.int64), np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH), np.int64),
                 np.zeros(1, np.int64))
@@ -712,7 +714,7 @@ class WeaklyCompressible:
     def prepare(self, particles: Particles) -> None:
         n = particles.n
         self.grid = CellGrid.for_box(self.domain[0], self.domain[1], self.kernel.radius(self.params.h),
-                                     n, self.search)
+                                     n, self.search, bins=False)  # the compiled calls sort into self.work
         self.terms = terms_of(self.params, bool(np.any(particles.kind == WALL)))
         self.state = sorted_state(n, particles.dim)
         self.state2 = sorted_state(n, particles.dim)

@@ -44,8 +44,10 @@ class CellGrid:
     cell_of: np.ndarray  # cell index of each particle
 
     @classmethod
-    def for_box(cls, lower, upper, radius: float, n: int, method: str = "grid") -> "CellGrid":
-        """Grid over the box [lower, upper] for support ``radius`` and ``n`` particles."""
+    def for_box(cls, lower, upper, radius: float, n: int, method: str = "grid", bins: bool = True) -> "CellGrid":
+        """Grid over the box [lower, upper] for support ``radius`` and ``n`` particles.
+        ``bins`` False: the geometry only (origin, cell size, counts), no bin arrays (for a
+        scheme that sorts the particles into cells itself)."""
         if method not in SEARCH_METHODS:
             raise ValueError(f"unknown neighbour search {method!r}; accepted: {', '.join(SEARCH_METHODS)}")
         if not radius > 0.0:
@@ -66,10 +68,11 @@ class CellGrid:
             ncx = max(1, int(np.ceil((upper[0] - lower[0]) / cell_size)) + 1)
             ncy = max(1, int(np.ceil((upper[1] - lower[1]) / cell_size)) + 1)
         nx, ny = ncx + 2 * REACH, ncy + 2 * REACH
+        ncell, nb = (nx * ny, n) if bins else (0, 0)
         return cls(
             origin=lower.copy(), cell_size=float(cell_size), nx=nx, ny=ny,
-            cell_start=np.zeros(nx * ny + 1, dtype=np.int64),
-            order=np.zeros(n, dtype=np.int64), cell_of=np.zeros(n, dtype=np.int64),
+            cell_start=np.zeros(ncell + 1, dtype=np.int64),
+            order=np.zeros(nb, dtype=np.int64), cell_of=np.zeros(nb, dtype=np.int64),
         )
 
     def build(self, x: np.ndarray) -> None:
