@@ -36,10 +36,9 @@ def _conduction_weights(x, volume, h, diffusivity, dwdr, start, index, weight):
             weight[k] = conduction_weight(volume[b], r * dwdr(r, h), r2, h, diffusivity)
 
 
-@jit(parallel=True, vectorise=True)
+@jit(parallel=True)
 def conduction_rates(T, start, index, weight, rate):
-    """dT_a/dt = sum_b k_ab (T_a - T_b) for the real particles a (paper eq. 12), gather form;
-    each particle's sum vectorised (:data:`sphlab._jit.VECTORISE`)."""
+    """dT_a/dt = sum_b k_ab (T_a - T_b) for the real particles a (paper eq. 12), gather form."""
     for a in prange(start.shape[0] - 1):
         s = 0.0
         t_a = T[a]
@@ -131,9 +130,7 @@ class HeatConduction:
             raise ValueError("real particles must come first")
         start, index = neighbour_lists(particles.x, self.kernel.radius(self.h), self.search)
         self.start = start[: n_real + 1].copy()
-        # 4-byte neighbour indices: the step streams the indices and the weights every time
-        # (12 instead of 16 bytes per pair; the step is bound by that traffic)
-        self.index = index[: self.start[-1]].astype(np.int32 if particles.n < 2**31 else np.int64)
+        self.index = index[: self.start[-1]].copy()
         self.weight = np.zeros(len(self.index))
         volume = particles.m / particles.rho
         _conduction_weights(particles.x, volume, self.h, self.diffusivity, self.kernel.dwdr,
