@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import h5py
 import meshio
@@ -229,3 +230,22 @@ def test_atomic_failure_keeps_old_file(tmp_path):
         atomic_write_json(target, {"bad": object()})
     assert target.read_text() == "old contents\n"
     assert no_temporaries(tmp_path)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a thread's own nice value is Linux's")
+def test_output_thread_yields_to_the_solver(tmp_path):
+    """The output thread runs at a lower priority than the run's thread (nice +15 on Linux), so
+    that snapshot, VTK and frame work waits for a free core instead of stalling the solver."""
+    import os
+    import threading
+
+    from sphlab.io.background import NICENESS, BackgroundOutputs
+    main = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    outputs = BackgroundOutputs(tmp_path, vtk=False, plots=False)
+    try:
+        worker = outputs._pool.submit(lambda: os.getpriority(os.PRIO_PROCESS, threading.get_native_id())).result()
+    finally:
+        outputs.close()
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == main  # the run's thread is untouched
+    # raised to NICENESS; a process already nicer than that keeps its own (lowering needs privileges)
+    assert worker == NICENESS or (main > NICENESS and worker == main)

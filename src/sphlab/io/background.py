@@ -13,9 +13,28 @@ and report, so that every file is complete when the run returns.
 
 from __future__ import annotations
 
+import os
+import sys
+import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable
+
+NICENESS = 15
+"""Scheduling priority the output thread gives itself on Linux (``nice`` +15): when the solver's
+threads want both cores, the output work waits for a free moment instead of stalling them.
+Measured on the dam break (2 cores, snapshots, VTK and animation frames beside the solver):
+stepping 4.54 -> 4.11 s (medians of 3 alternations), the whole process A/B 0.94 (5 pairs)."""
+
+
+def _yield_to_solver() -> None:
+    """Lower this thread's priority (Linux, where a thread has its own nice value; elsewhere
+    ``setpriority`` would reach the whole process, so nothing is done)."""
+    if sys.platform.startswith("linux"):
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), NICENESS)
+        except OSError:  # not allowed here: the thread keeps the process's priority
+            pass
 
 
 def _load_plotting() -> None:
@@ -33,7 +52,8 @@ class BackgroundOutputs:
         self.vtk_written: dict[str, tuple[float, str]] = {}
         self.animation = None  # the FrameRecorder, once made
         self.animation_failed: BaseException | None = None
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sphlab-outputs")
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sphlab-outputs",
+                                        initializer=_yield_to_solver)
         self._jobs: list[Future] = []
         self.failed: tuple[Path, BaseException] | None = None  # the first snapshot that could not be written
         if plots:
