@@ -181,7 +181,7 @@ NEAR_WIDTH = 256  # candidates per block the neighbour lists hold without a wide
 
 
 def work_arrays(n: int, ncell: int) -> Work:
-    """The work arrays; the per-cell ones in 4 bytes (a grid can have 10 cells per particle)."""
+    """The work arrays; the per-cell ones in 4 bytes (a grid can have up to ~16 cells per particle)."""
     per_cell = np.int32 if n < 2**31 - 1 else np.int64
     return Work(np.zeros(n, np.int64), np.zeros(ncell + 1, per_cell), np.zeros(ncell + 1, per_cell),
                 np.zeros(ncell, per_cell), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),

@@ -391,8 +391,8 @@ class Simulation:
         """The number of snapshots of a run to t_end (the loop's schedule: t = 0, every
         output_every before t_end, t_end)."""
         every, t_end = self.case.output_every, self.case.t_end
-        n = 1
-        while n < 10_000_000 and min(every * n, t_end) < t_end:
+        n = max(int(t_end // every) - 2, 1)  # below the answer; the loop settles the rounding
+        while min(every * n, t_end) < t_end:
             n += 1
         return n + 1
 
@@ -927,6 +927,9 @@ class Simulation:
             if self._outputs is not None:
                 if self._outputs.animation_failed is not None:
                     exc = self._outputs.animation_failed
+                    from .report import _strict
+                    if _strict():  # the test suite: a failure of the live frames is a bug to see
+                        raise exc
                     self.log(f"warning: the animation's frames were not drawn during the run "
                              f"({exc.__class__.__name__}: {exc}); drawing them from the snapshots")
                 else:
