@@ -6,6 +6,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+from numba import literally
 
 from sphlab import _jit
 
@@ -115,3 +116,42 @@ def test_thread_chooser_keeps_the_faster_count_and_follows_the_load(monkeypatch)
     assert _jit.ThreadChooser(_jit.SERIAL_BELOW // 2).candidates == [1]
     monkeypatch.setenv("SPHLAB_THREADS", "2")
     assert _jit.ThreadChooser(10).candidates == [2]
+
+
+def _scaled(values, factor):
+    """factor * values, with ``factor`` a compile-time constant (the literal dispatch)."""
+    literally(factor)
+    return values * factor
+
+
+def test_literal_calls_follow_their_arguments():
+    """The fast path of ``call_with_literals`` (no re-typing when a call passes the same objects
+    as the previous one) still dispatches on what changed: another literal value, another array
+    of another dtype, another array object of the same type, a scalar of another type."""
+    import numba
+    f = numba.njit(_scaled)
+    a = np.arange(4.0)
+    assert np.array_equal(_jit.call_with_literals(f, (1,), a, 3), 3.0 * a)
+    assert np.array_equal(_jit.call_with_literals(f, (1,), a, 3), 3.0 * a)  # the fast path
+    assert np.array_equal(_jit.call_with_literals(f, (1,), a, 5), 5.0 * a)  # another literal
+    b = np.arange(4, dtype=np.int64)
+    out = _jit.call_with_literals(f, (1,), b, 5)
+    assert out.dtype == np.int64 and np.array_equal(out, 5 * b)  # another dtype: its own variant
+    c = np.arange(4.0) + 1.0
+    assert np.array_equal(_jit.call_with_literals(f, (1,), c, 5), 5.0 * c)  # another array
+
+
+def test_neighbour_lists_are_wide_enough_for_a_full_block():
+    """The per-thread neighbour lists of the pair loops hold every candidate of a block of
+    (2 REACH + 1)^2 cells: the work array when its width suffices, a wider one otherwise (the
+    loops write without bounds checks, so a list too short would overwrite memory silently)."""
+    from sphlab.fluid import NEAR_WIDTH, near_buffer
+    from sphlab.neighbours import REACH
+    block = (2 * REACH + 1) ** 2
+    near = np.zeros((2, NEAR_WIDTH), np.int64)
+    few = NEAR_WIDTH // block
+    assert near_buffer.py_func(near, np.array([few]), 10**6) is near
+    wide = near_buffer.py_func(near, np.array([few + 1]), 10**6)
+    assert wide.shape == (2, block * (few + 1))
+    # never wider than the particles there are (the direct search: one cell holds them all)
+    assert near_buffer.py_func(near, np.array([5000]), 300).shape == (2, 300)
