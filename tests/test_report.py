@@ -176,3 +176,20 @@ def test_a_report_that_cannot_be_written_fails_the_tests(copy_dir, monkeypatch):
     lines: list[str] = []
     report.after_run(copy_dir, figures=False, log=lines.append)
     assert len(lines) == 1 and lines[0].startswith("warning: report.html was not written: CaseError")
+
+
+def test_a_run_without_figures_never_imports_matplotlib(tmp_path):
+    """With ``output.plots = false`` a run (report and acceptance table included) reads its run
+    folder without the figure code: importing matplotlib costs about a second, more than a small
+    run's solver time (parameter sweeps run many such runs). In a fresh interpreter, since this
+    one has matplotlib loaded already."""
+    import subprocess
+    import sys
+    script = ("import sys, sphlab; sphlab.run(sphlab.load_case('dambreak', overrides={**%r, 'output.plots': False}), "
+              "out=sys.argv[1]); print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib')[:3])"
+              % (TINY,))
+    done = subprocess.run([sys.executable, "-c", script, str(tmp_path / "db")], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "db" / "report.html").is_file()
+    assert done.stdout.strip().splitlines()[-1] == "[]", done.stdout

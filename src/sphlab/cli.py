@@ -7,7 +7,6 @@ Errors are one line on stderr, without a traceback (set SPHLAB_DEBUG=1 to see on
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path

@@ -13,7 +13,6 @@ particles of any other kind (virtual, wall) are drawn in grey; the simulated tim
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -23,8 +22,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .config import CaseError, read_toml  # noqa: E402
+from .config import CaseError  # noqa: E402
 from .io.atomic import atomic_path  # noqa: E402
+from .io.run_folder import ANIMATION_NAME, animation_path, load_run, read_probe, snapshot_times  # noqa: E402,F401
 from .io.snapshots import list_snapshots, read_snapshot  # noqa: E402
 from .particles import FLUID  # noqa: E402
 
@@ -50,7 +50,6 @@ FIELD_LABELS = {
 DEFAULT_FIELD = {"plate": "T", "tank": "p", "dambreak": "speed"}
 """The field of ``sphlab plot --time`` and ``sphlab animate`` when ``--field`` is not given."""
 
-ANIMATION_NAME = "animation"
 ANIMATION_FRAMES = 30  # frames of the animation a run writes
 
 
@@ -64,48 +63,6 @@ def _save(fig, path: Path, dpi: int = DPI) -> Path:
         fig.savefig(tmp, dpi=dpi, format="png", pil_kwargs={"compress_level": 1})
     plt.close(fig)
     return path
-
-
-def load_run(run_dir: Path):
-    """(params, summary) of a run folder."""
-    run_dir = Path(run_dir)
-    params = read_toml(run_dir / "case.toml")
-    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
-    return params, summary
-
-
-def read_probe(path: Path) -> dict[str, np.ndarray]:
-    """A probe CSV (header row, then numbers) as columns. Also reads numbers written as
-    ``np.float64(0.1)`` (the text numpy 2 gives for ``repr`` of a numpy scalar)."""
-    lines = Path(path).read_text(encoding="utf-8").splitlines()
-    lines = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
-    if not lines:
-        return {}
-    names = [n.strip() for n in lines[0].split(",")]
-
-    def number(text: str) -> float:
-        text = text.strip()
-        if text.endswith(")") and "(" in text:
-            text = text[text.index("(") + 1:-1]
-        try:
-            return float(text)
-        except ValueError:
-            return math.nan
-
-    rows = [[number(c) for c in ln.split(",")] for ln in lines[1:]]
-    data = np.array(rows, dtype=float).reshape(len(rows), len(names))
-    return {name: data[:, k] for k, name in enumerate(names)}
-
-
-def snapshot_times(run_dir: Path) -> tuple[list[Path], np.ndarray]:
-    """The snapshot files of a run and their times (s), oldest first."""
-    import h5py
-    snaps = list_snapshots(run_dir)
-    times = []
-    for s in snaps:
-        with h5py.File(s, "r") as f:
-            times.append(float(f.attrs["t"]))
-    return snaps, np.array(times)
 
 
 def _nearest_snapshot(run_dir: Path, time: float | None):
@@ -603,10 +560,3 @@ def animate(run_dir: Path, field: str | None = None, *, max_frames: int = ANIMAT
     return recorder.write(run_dir, pick, fps=fps, fmt=fmt)
 
 
-def animation_path(run_dir: Path) -> Path | None:
-    """The run's animation file, if it has one."""
-    for suffix in (".mp4", ".gif"):
-        p = Path(run_dir) / "plots" / f"{ANIMATION_NAME}{suffix}"
-        if p.exists():
-            return p
-    return None

@@ -151,7 +151,7 @@ def figure_files(run_dir: Path) -> list[Path]:
 
 def render(run_dir: str | Path) -> str:
     """The HTML text of a run's report."""
-    from .plots import animation_path, load_run
+    from .io.run_folder import animation_path, load_run
     from .validate import check_summary
 
     run_dir = Path(run_dir)

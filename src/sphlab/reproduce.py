@@ -137,7 +137,7 @@ def tank_section(out: Path, quick: bool, log: Callable[[str], None],
 # -- dam break -----------------------------------------------------------------------------------
 def _front_at(run: dict[str, Any], t: float) -> float | None:
     """The surge front x (cm) of a run at time t, from its probe file (None if it stopped before t)."""
-    from .plots import read_probe
+    from .io.run_folder import read_probe
     front_file = Path(run["run_dir"]) / "probes" / "front.csv"
     if not front_file.is_file():
         return None
@@ -265,7 +265,7 @@ def _front_figure(runs: list[dict[str, Any]], path: Path) -> Path | None:
     """Surge front Z(T) of every dam-break run, Martin & Moyce and the paper's x_exp, per column."""
     import matplotlib.pyplot as plt
 
-    from .plots import read_probe
+    from .io.run_folder import read_probe
     from .reference import martin_moyce
 
     paper = _paper_x_exp()

@@ -135,7 +135,7 @@ def check_summary(params: dict, summary: dict) -> list[Check]:
 
 def check_run(run_dir: str | Path) -> list[Check]:
     """The acceptance table applied to a finished run folder."""
-    from .plots import load_run
+    from .io.run_folder import load_run
     params, summary = load_run(Path(run_dir))
     return check_summary(params, summary)
 
