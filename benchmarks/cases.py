@@ -1,9 +1,10 @@
-"""The paper's cases at the paper's settings, run as a user runs them (``sphlab.run``).
+"""The paper's cases at the paper's settings, and at sphlab's defaults, run as a user runs them
+(``sphlab.run``).
 
 * plate: 90 x 90 particles to steady state, dt = 1e-5 s, both virtual-particle arrangements
-  (``contour`` is the paper's);
+  (``contour`` is the paper's), and the default (layered, dt at the stability limit);
 * tank: 50 x 50 fluid particles in the paper's closed 636-particle frame, the paper's modified
-  pressure, forward Euler, dt = 1e-4 s, for 5 s;
+  pressure, forward Euler, dt = 1e-4 s, for 5 s; and the default tank (5 s);
 * dam break: both columns (height 0.114 and 0.228 m), the ``paper`` preset (36 x 36 and 36 x 71
   particles, semi-implicit Euler at dt = 1e-5 s, collision walls, CSPM) and the default
   ``modern`` preset, to 0.3 s.
@@ -36,15 +37,19 @@ PAPER_TANK_S = 6 * 3600 + 37 * 60  # 6 h 37 min
 
 CASES: list[dict[str, Any]] = [
     {"name": "plate np90 contour", "case": "plate",
-     "overrides": {"geometry.np": 90, "boundary.virtual": "contour"}, "paper_s": None,
+     "overrides": {"geometry.np": 90, "boundary.virtual": "contour", "time.dt": 1e-5}, "paper_s": None,
      "settings": "90 x 90, contour virtual particles (the paper's), dt 1e-5 s, to steady state"},
     {"name": "plate np90 layered", "case": "plate",
-     "overrides": {"geometry.np": 90, "boundary.virtual": "layered"}, "paper_s": None,
+     "overrides": {"geometry.np": 90, "boundary.virtual": "layered", "time.dt": 1e-5}, "paper_s": None,
      "settings": "90 x 90, layered virtual particles, dt 1e-5 s, to steady state"},
+    {"name": "plate np90 default", "case": "plate", "overrides": {"geometry.np": 90}, "paper_s": None,
+     "settings": "90 x 90, the default (layered, dt at the stability limit), to steady state"},
     {"name": "tank 50x50", "case": "tank",
      "overrides": {"geometry.np": 50, "time.t_end": 5.0, "time.dt": 1e-4, "time.integrator": "euler",
                    "boundary.frame": "closed", "physics.pressure_form": "modified"},
      "paper_s": PAPER_TANK_S, "settings": "50 x 50, closed frame, modified pressure, Euler, dt 1e-4 s, 5 s"},
+    {"name": "tank default", "case": "tank", "overrides": {}, "paper_s": None,
+     "settings": "the default tank, 5 s (predictor-corrector, CFL step)"},
     {"name": "dambreak 0.114 paper", "case": "dambreak",
      "overrides": {"preset": "paper", "geometry.column_height": 0.114, "time.t_end": 0.3},
      "paper_s": PAPER_DAMBREAK_S, "settings": "paper preset, square column, 0.3 s"},

@@ -18,7 +18,7 @@ from sphlab.cli import main
 from sphlab.io.snapshots import list_snapshots, read_snapshot
 
 KERNEL_NAMES = ("cubic_spline", "lucy_quartic", "new_quartic", "quintic_spline", "wendland_c2")
-TINY_PLATE = ["--set", "geometry.np=10", "--set", "time.t_end=0.01", "--set", "output.plots=false"]
+TINY_PLATE = ["--set", "geometry.np=10", "--set", "time.t_end=0.01", "--set", "time.dt=1e-5", "--set", "output.plots=false"]
 
 
 def run_cli(argv, capsys):

@@ -88,10 +88,13 @@ def test_laplacian_of_a_quadratic_field(kernel_name):
 
 @pytest.fixture(scope="module")
 def plate_transients(tmp_path_factory):
-    """The default plate (layered ghosts) stopped at t = 0.05 s, before steady state, at np 20 and 40."""
+    """The default plate (layered ghosts) at the paper's dt, stopped at t = 0.05 s, before steady state,
+    at np 20 and 40."""
     runs = {}
     for n in (20, 40):
-        case = sphlab.load_case("plate", overrides={"geometry.np": n, "time.t_end": 0.05, "steady.tol": 0.0,
+        # the paper's dt = 1e-5 s: Euler's own error stays far below the spatial error measured here
+        case = sphlab.load_case("plate", overrides={"geometry.np": n, "time.t_end": 0.05, "time.dt": 1e-5,
+                                                    "steady.tol": 0.0,
                                                     "output.every": 0.05, "output.plots": False,
                                                     "output.vtk": False})
         runs[n] = sphlab.run(case, out=tmp_path_factory.mktemp("plate") / f"np{n}")

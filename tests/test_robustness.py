@@ -202,7 +202,7 @@ def test_tenfold_time_step_diverges_with_a_diagnostic(tmp_path, capsys):
     assert f"step {step_good + 1}," in message  # the step right after the last good state
 
 
-TINY_PLATE = ["plate", "--set", "geometry.np=10", "--set", "time.t_end=0.01", "--set", "output.every=0.002",
+TINY_PLATE = ["plate", "--set", "geometry.np=10", "--set", "time.t_end=0.01", "--set", "time.dt=1e-5", "--set", "output.every=0.002",
               "--set", "output.plots=false", "--set", "output.vtk=false", "--set", "steady.tol=0", "--quiet"]
 
 

@@ -2,7 +2,9 @@
 
 :func:`plate_study` repeats the paper's Figures 7 and 8 (section 4.1): the heat-diffusion plate
 is run to steady state for every kernel and every number of particles per side ``np``, and each
-run's maximum absolute error against the Fourier series and its computing time are recorded.
+run's maximum absolute error against the Fourier series and its computing time are recorded. Every
+run takes the paper's step, dt = 1e-5 s (:data:`PAPER_DT`), so that the computing times compare
+with its Figure 8.
 Both virtual-particle arrangements can be studied (``boundary.virtual``): ``"contour"`` (the
 paper's, one row of particles on the contour) and ``"layered"`` (mirrored ghost layers, the
 default of the plate case).
@@ -47,6 +49,9 @@ QUICK_NPS = (20, 30)
 QUICK_KERNELS = ("cubic_spline", "quintic_spline")
 ARRANGEMENTS = ("contour", "layered")
 """Virtual-particle arrangements: the paper's first."""
+PAPER_DT = 1.0e-5
+"""Time step of the study runs (s), the paper's: its Figure 8 is CPU time at this step (the plate
+case's own default is the stability limit, which grows as dx^2); ``overrides`` may change it."""
 STUDY_OUTPUT_EVERY = 1.0e3
 """Snapshot interval of the study runs (s of simulated time): beyond any end time, so only the
 initial and the final state are written."""
@@ -74,7 +79,7 @@ def _warm_up(kernel: str) -> None:
 
 def _run_one(kernel: str, arrangement: str, n: int, run_dir: Path,
              overrides: dict[str, Any]) -> dict[str, Any]:
-    values = {"geometry.np": n, "physics.kernel": kernel, "boundary.virtual": arrangement,
+    values = {"geometry.np": n, "physics.kernel": kernel, "boundary.virtual": arrangement, "time.dt": PAPER_DT,
               "output.plots": False, "output.vtk": False, "output.every": STUDY_OUTPUT_EVERY}
     values.update(overrides)
     case = load_case("plate", overrides=values)
@@ -284,8 +289,9 @@ def plate_study(out_dir: str | Path | None = None, quick: bool = False,
     out_dir.mkdir(parents=True, exist_ok=True)
 
     mode = "quick" if quick else "full"
-    settings = {"output.every": STUDY_OUTPUT_EVERY, "output.plots": False, "output.vtk": False, **overrides}
-    probe = load_case("plate", overrides={"geometry.np": nps[0], **overrides}).params
+    settings = {"time.dt": PAPER_DT, "output.every": STUDY_OUTPUT_EVERY, "output.plots": False, "output.vtk": False,
+                **overrides}
+    probe = load_case("plate", overrides={"geometry.np": nps[0], "time.dt": PAPER_DT, **overrides}).params
     log(f"plate study ({mode}): np {', '.join(map(str, nps))}; kernels {', '.join(kernels)}; "
         f"virtual particles {', '.join(arrangements)}")
     stop = (f"to steady state (max |dT/dt| < {probe['steady.tol']:g} °C/s) or t = {probe['time.t_end']:g} s"

@@ -16,7 +16,6 @@ Virtual particle arrangements (``boundary.virtual``):
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -87,7 +86,8 @@ class PlateCase(CaseDefinition):
         {
             "time.t_end": Param(2.0, "Simulated time limit (the run stops earlier at steady state).",
                                 low=0.0, low_open=True, unit="s"),
-            "time.dt": Param(1e-5, 'Time step (the paper: 1e-5 s); "auto" for the stable step.',
+            "time.dt": Param("auto", 'Time step: "auto", the explicit-Euler stability limit (the steady state '
+                             'does not depend on the step); the paper used 1e-5 s.',
                              kind="float_or_auto", low=0.0, low_open=True, unit="s"),
             "time.integrator": Param("euler", "Time integrator (heat conduction: explicit Euler).",
                                      choices=("euler",)),
