@@ -249,3 +249,46 @@ def test_output_thread_yields_to_the_solver(tmp_path):
     assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == main  # the run's thread is untouched
     # raised to NICENESS; a process already nicer than that keeps its own (lowering needs privileges)
     assert worker == NICENESS or (main > NICENESS and worker == main)
+
+
+def test_output_jobs_wait_for_the_first_compiled_call(tmp_path):
+    """Output jobs queued before :meth:`BackgroundOutputs.start` (the t = 0 snapshot, the plotting
+    import) wait for it: the run's first compiled call loads the kernels meanwhile, undisturbed.
+    Waiting for the jobs (or closing) starts them, so nothing queued is ever lost; and a run calls
+    start once its first compiled call has returned."""
+    import threading
+
+    from sphlab.io.background import BackgroundOutputs
+    outputs = BackgroundOutputs(tmp_path, vtk=False, plots=False)
+    written = threading.Event()
+
+    def write():
+        written.set()
+        return tmp_path / "snapshot.h5"
+
+    try:
+        outputs.snapshot(write, tmp_path / "snapshot.h5")
+        assert not written.wait(0.3)  # queued, not run
+        outputs.start()
+        assert written.wait(10.0)
+        outputs.snapshot(lambda: tmp_path / "later.h5", tmp_path / "later.h5")
+        outputs.close_snapshots()
+    finally:
+        outputs.close()
+    waiting = BackgroundOutputs(tmp_path, vtk=False, plots=False)
+    done = threading.Event()
+    waiting.snapshot(lambda: done.set() or tmp_path / "x.h5", tmp_path / "x.h5")
+    waiting.close()  # never started by hand: closing runs the queued job
+    assert done.is_set()
+
+    from sphlab.simulation import Simulation
+    starts = []
+    original = BackgroundOutputs.start
+    BackgroundOutputs.start = lambda self: (starts.append(sim.t), original(self))[1]
+    try:  # 1000 steps; the first compiled call takes 16
+        sim = Simulation(sphlab.load_case("plate", overrides={"geometry.np": 8, "time.t_end": 0.01, "time.dt": 1e-5,
+                                                              "output.plots": False}), tmp_path / "run")
+        sim.run()
+    finally:
+        BackgroundOutputs.start = original
+    assert 0.0 < starts[0] < 0.01, starts  # after the first compiled call, long before the end

@@ -746,6 +746,8 @@ class Simulation:
                 save_every = max(1, min(1000, math.ceil(save_cost / (0.02 * elapsed))))
             if first:
                 self.compile_s = elapsed
+                if self._outputs is not None:  # the kernels are loaded: the output work may start
+                    self._outputs.start()
             # aim at ~0.2 s of work per call so that the bar moves and a signal is handled promptly
             if steps > 0 and elapsed > 0 and not first:
                 self.chunk = int(min(max(steps * CHUNK_WALL_S / elapsed, 1), 1_000_000))

@@ -2,8 +2,9 @@
 the end of the run would otherwise wait for.
 
 The compiled time loop releases Python's lock (``nogil``), so this thread runs on another core
-while the solver steps: it loads the plotting library early (a few tenths of a second at the end
-otherwise), writes each snapshot (a copy of the state, taken on the run's thread), then its
+while the solver steps. Once the run's first compiled call has loaded the kernels
+(:meth:`BackgroundOutputs.start`), it loads the plotting library (a few tenths of a second at the
+end otherwise), writes each snapshot (a copy of the state, taken on the run's thread), then its
 ParaView file, and draws the snapshot's frame of the animation (cases that have one). A snapshot's write is mostly waiting for the disk (its two fsyncs: 47 of the 53 ms
 of a dam-break snapshot), which the solver no longer waits for. Jobs run in order; after a failed
 snapshot no later one is written, and the run's thread raises the failure (with the file's name)
@@ -56,10 +57,21 @@ class BackgroundOutputs:
                                         initializer=_yield_to_solver)
         self._jobs: list[Future] = []
         self.failed: tuple[Path, BaseException] | None = None  # the first snapshot that could not be written
+        self._go = threading.Event()  # set by start(): the jobs queued so far may run
         if plots:
-            self._jobs.append(self._pool.submit(_load_plotting))
+            self._jobs.append(self._pool.submit(self._after_start, _load_plotting))
             if animation is not None:
-                self._jobs.append(self._pool.submit(self._make_animation, animation))
+                self._jobs.append(self._pool.submit(self._after_start, self._make_animation, animation))
+
+    def start(self) -> None:
+        """Let the jobs run. Until then they wait: the run's first compiled call loads the
+        compiled kernels and Numba's registries (about 0.6 s on the dam break), and the plotting
+        import beside it slowed that to 1.6 s (both import modules under Python's lock)."""
+        self._go.set()
+
+    def _after_start(self, job: Callable, *args) -> None:
+        self._go.wait()
+        job(*args)
 
     def _make_animation(self, make: Callable[[], object]) -> None:
         try:
@@ -70,7 +82,7 @@ class BackgroundOutputs:
     def snapshot(self, write: Callable[[], Path], path: Path, frame: tuple | None = None) -> None:
         """Write a snapshot (``write()`` writes the file ``path``), then its ParaView file and
         its animation frame (``frame`` = (index, t, fields))."""
-        self._jobs.append(self._pool.submit(self._snapshot, write, Path(path), frame))
+        self._jobs.append(self._pool.submit(self._after_start, self._snapshot, write, Path(path), frame))
 
     def _snapshot(self, write: Callable[[], Path], path: Path, frame: tuple | None) -> None:
         if self.failed is not None:
@@ -92,16 +104,19 @@ class BackgroundOutputs:
 
     def close_snapshots(self) -> None:
         """Wait until every job queued so far has run (errors stay with their jobs)."""
+        self.start()
         for job in list(self._jobs):
             job.exception()
 
     def wait(self) -> None:
         """Wait for every job; raise the first error of a ParaView file or the plotting import
         (a failed snapshot is in ``failed``)."""
+        self.start()
         jobs, self._jobs = self._jobs, []
         for job in jobs:
             job.result()
 
     def close(self) -> None:
         """Finish the jobs (no snapshot is dropped), stop the thread."""
+        self.start()
         self._pool.shutdown(wait=True)
