@@ -87,8 +87,10 @@ block, one thread: rates pass 32 ms with exact arithmetic, 27 ms with ``reassoc`
 both; the dam-break size (2,300 particles) 0.71 -> 0.33 ms. No flag assumes away NaN, infinity
 or signed zeros. The order of the partial sums depends only on the code and on the number of
 neighbours, never on the thread count, on where the arrays lie in memory or on what the cache
-held (``tests/test_jit_cache.py`` compares a fresh compile with a cache load, bit for bit), so
-every determinism promise holds on one machine; a CPU with wider vectors sums in other lanes,
+held: every run executes the cache file's code (:func:`_from_cache_file`; freshly compiled
+in-memory code summed in other lanes on an AMD Zen 2 CPU), and ``tests/test_jit_cache.py``
+compares a fresh compile with a cache load, bit for bit. So every determinism promise holds on
+one machine; a CPU with wider vectors sums in other lanes,
 so last bits may differ between machines."""
 
 JIT_OPTIONS = dict(cache=True, fastmath=FASTMATH, error_model="numpy", nogil=True)
@@ -146,8 +148,10 @@ def call_with_literals(dispatcher, literal_positions: tuple[int, ...], *args):
     Typing the arguments costs too (about 3 ms for a time loop's 28 arguments, tuples of arrays
     among them): a call with the very same array and tuple objects as the dispatcher's previous
     call (held in :data:`_LAST_CALL`, so their ids cannot be reused) and scalars of the same
-    types skips it.
+    types skips it. The entry point is the cache file's code (:func:`_from_cache_file`).
     """
+    if numba.config.DISABLE_JIT:  # plain Python
+        return dispatcher(*args)
     cheap = _cheap_key(args, literal_positions)
     last = _LAST_CALL.get(dispatcher)
     if last is not None and last[0] == cheap:
@@ -158,23 +162,48 @@ def call_with_literals(dispatcher, literal_positions: tuple[int, ...], *args):
     if entry is not None:
         _LAST_CALL[dispatcher] = (cheap, args, entry)
         return entry(*args)
-    result = dispatcher(*args)  # compiles or loads the literal version
-    for sig, cres in dispatcher.overloads.items():
-        if len(sig) != len(types):
-            continue
-        ok = True
-        for i, (have, want) in enumerate(zip(sig, types)):
-            if i in literal_positions:
-                ok = isinstance(have, numba.types.Literal) and have.literal_value == args[i]
-            else:
-                ok = have == want
-            if not ok:
-                break
-        if ok:
-            _ENTRY_POINTS[key] = cres.entry_point
-            _LAST_CALL[dispatcher] = (cheap, args, cres.entry_point)
-            break
-    return result
+    sig = tuple(numba.types.literal(args[i]) if i in literal_positions else t for i, t in enumerate(types))
+    entry = _from_cache_file(dispatcher, sig)
+    _ENTRY_POINTS[key] = entry
+    _LAST_CALL[dispatcher] = (cheap, args, entry)
+    return entry(*args)
+
+
+_COMPILE_CHILD = """
+import importlib, pickle, sys
+module, name, sig = pickle.loads(sys.stdin.buffer.read())
+getattr(importlib.import_module(module), name).compile(sig)
+"""
+
+
+def _from_cache_file(dispatcher, sig: tuple):
+    """The entry point of ``dispatcher`` for the argument types ``sig``, always the code of the
+    cache file. Code compiled in memory and the same code written to the cache and loaded back as
+    object code are not always the same machine code (with the pair loops' fast-math flags, on an
+    AMD Zen 2 CPU, their sums differed in the last bits), and a process that compiled a loop
+    keeps running its in-memory version. So a function missing from the cache is compiled in a
+    child process, which writes the cache file, and this process loads it: a run gives the same
+    bits whether its kernels were compiled first or found in the cache. Where the child cannot
+    write the cache (a read-only cache folder), this process compiles in memory."""
+    import pickle
+    import subprocess
+    import sys
+    loaded = dispatcher._cache.load_overload(sig, dispatcher.targetctx)
+    if loaded is None:
+        try:
+            payload = pickle.dumps((dispatcher.py_func.__module__, dispatcher.py_func.__name__, sig))
+            subprocess.run([sys.executable, "-c", _COMPILE_CHILD], input=payload, check=True,
+                           capture_output=True, timeout=3600)
+        except (subprocess.SubprocessError, OSError, pickle.PicklingError):
+            pass  # compiled here below
+        loaded = dispatcher._cache.load_overload(sig, dispatcher.targetctx)
+    if loaded is None:
+        return dispatcher.compile(sig)
+    _LOADED.append(loaded)  # the loaded code lives as long as its compile result
+    return loaded.entry_point
+
+
+_LOADED: list = []
 
 
 SERIAL_BELOW = 1000
