@@ -9,8 +9,8 @@ the run needs is compiled; *warm*: the same command again with the same folder, 
 kernels are loaded from it. Reported per run:
 
 * ``to first step``: from launching the process to the end of the first call into the compiled
-  time loop (the mtime of the first snapshot, written just before that call, minus the launch
-  time, plus the call's duration ``first_call_s`` from summary.json);
+  time loop: the mtime of the first snapshot minus the launch time (the output thread writes the
+  t = 0 snapshot as soon as that call has returned, see ``sphlab.io.background``);
 * ``first call``: ``first_call_s`` itself (compiling or loading the kernels, plus the steps);
 * ``command``: the whole command, to its exit (it also draws the case's figures and writes VTK);
 * ``import sphlab``: ``python -c "import sphlab"`` alone (warm interpreter caches).
@@ -52,7 +52,7 @@ def run_command(cache_dir: Path, run_dir: Path, timeout: float = 1800.0) -> dict
         raise RuntimeError(f"`sphlab {' '.join(COMMAND)}` failed ({proc.returncode}): {tail[0]}")
     summary = json.loads((run_dir / "summary.json").read_text())
     first = run_dir / "snapshots" / "snapshot_0000.h5"
-    to_first = first.stat().st_mtime - launched + summary["first_call_s"] if first.exists() else None
+    to_first = first.stat().st_mtime - launched if first.exists() else None
     return {"command_s": command_s, "first_call_s": summary["first_call_s"], "wall_s": summary["wall_s"],
             "to_first_step_s": to_first, "steps": summary["steps"]}
 
