@@ -87,6 +87,29 @@ def test_fresh_compile_and_cache_load_give_the_same_bits(tmp_path):
     assert _bits(mixed) == reference
 
 
+def test_a_run_executes_the_cache_files_code_even_on_a_cold_cache(tmp_path):
+    """On an empty cache a run's time loops are compiled in a child process and loaded from the
+    files it wrote: the run's own process compiles none of them (code compiled in memory can
+    differ in the last bits from its copy in the cache, which every later run executes)."""
+    import os
+    import subprocess
+    import sys
+    script = ("import sys, sphlab; from sphlab import fluid, _jit; "
+              "sphlab.run(sphlab.load_case('dambreak', overrides={'geometry.dx': 0.0114, 'geometry.tank_length': 0.3, "
+              "'time.t_end': 0.002, 'output.plots': False, 'output.vtk': False}), out=sys.argv[1]); "
+              "print(sum(fluid.advance_fluid._cache_misses.values()), sum(fluid.evaluate_once._cache_misses.values()), "
+              "len(_jit._LOADED))")
+    env = dict(os.environ, SPHLAB_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("NUMBA_CACHE_DIR", None)
+    done = subprocess.run([sys.executable, "-c", script, str(tmp_path / "run")], env=env, capture_output=True,
+                          text=True, timeout=900)
+    assert done.returncode == 0, done.stderr
+    assert "RuntimeWarning" not in done.stderr, done.stderr  # the child compile did not fail
+    misses_loop, misses_once, loaded = map(int, done.stdout.split()[-3:])
+    assert (misses_loop, misses_once) == (0, 0)  # nothing compiled in the run's process
+    assert loaded == 2  # the time loop and the one-off evaluation, from the cache files
+
+
 # -- the thread count chosen by timing ------------------------------------------------------------
 
 def test_thread_chooser_keeps_the_faster_count_and_follows_the_load(monkeypatch):

@@ -192,10 +192,19 @@ def _from_cache_file(dispatcher, sig: tuple):
     if loaded is None:
         try:
             payload = pickle.dumps((dispatcher.py_func.__module__, dispatcher.py_func.__name__, sig))
-            subprocess.run([sys.executable, "-c", _COMPILE_CHILD], input=payload, check=True,
+            # the child finds the package where this process found it, and the same cache folder
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p),
+                       SPHLAB_CACHE_DIR=str(cache_root()))
+            subprocess.run([sys.executable, "-c", _COMPILE_CHILD], input=payload, check=True, env=env,
                            capture_output=True, timeout=3600)
-        except (subprocess.SubprocessError, OSError, pickle.PicklingError):
-            pass  # compiled here below
+        except (subprocess.SubprocessError, OSError, pickle.PicklingError) as exc:
+            import warnings
+            detail = getattr(exc, "stderr", None)
+            detail = detail.decode(errors="replace").strip().splitlines()[-1:] if detail else [str(exc)]
+            warnings.warn(f"compiling {dispatcher.py_func.__name__} in a child process failed "
+                          f"({detail[0] if detail else type(exc).__name__}); compiling it here instead, "
+                          "so this first run may differ from later ones in the last bits", RuntimeWarning,
+                          stacklevel=2)
         loaded = dispatcher._cache.load_overload(sig, dispatcher.targetctx)
     if loaded is None:
         return dispatcher.compile(sig)
