@@ -184,14 +184,18 @@ def _from_cache_file(dispatcher, sig: tuple):
     keeps running its in-memory version. So a function missing from the cache is compiled in a
     child process, which writes the cache file, and this process loads it: a run gives the same
     bits whether its kernels were compiled first or found in the cache. Where the child cannot
-    write the cache (a read-only cache folder), this process compiles in memory."""
+    write the cache (a read-only cache folder), or for a function that is not a module-level
+    name a child could import, this process compiles in memory."""
     import pickle
     import subprocess
     import sys
     loaded = dispatcher._cache.load_overload(sig, dispatcher.targetctx)
+    module, name = dispatcher.py_func.__module__, dispatcher.py_func.__name__
+    if loaded is None and getattr(sys.modules.get(module), name, None) is not dispatcher:
+        return dispatcher.compile(sig)  # not a module-level kernel that a child could import
     if loaded is None:
         try:
-            payload = pickle.dumps((dispatcher.py_func.__module__, dispatcher.py_func.__name__, sig))
+            payload = pickle.dumps((module, name, sig))
             # the child finds the package where this process found it, and the same cache folder
             env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p),
                        SPHLAB_CACHE_DIR=str(cache_root()))
@@ -201,7 +205,7 @@ def _from_cache_file(dispatcher, sig: tuple):
             import warnings
             detail = getattr(exc, "stderr", None)
             detail = detail.decode(errors="replace").strip().splitlines()[-1:] if detail else [str(exc)]
-            warnings.warn(f"compiling {dispatcher.py_func.__name__} in a child process failed "
+            warnings.warn(f"compiling {name} in a child process failed "
                           f"({detail[0] if detail else type(exc).__name__}); compiling it here instead, "
                           "so this first run may differ from later ones in the last bits", RuntimeWarning,
                           stacklevel=2)
