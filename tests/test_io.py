@@ -251,7 +251,7 @@ def test_output_thread_yields_to_the_solver(tmp_path):
     assert worker == NICENESS or (main > NICENESS and worker == main)
 
 
-def test_output_jobs_wait_for_the_first_compiled_call(tmp_path):
+def test_output_jobs_wait_for_the_first_compiled_call(tmp_path, monkeypatch):
     """Output jobs queued before :meth:`BackgroundOutputs.start` (the t = 0 snapshot, the plotting
     import) wait for it: the run's first compiled call loads the kernels meanwhile, undisturbed.
     Waiting for the jobs (or closing) starts them, so nothing queued is ever lost; and a run calls
@@ -284,11 +284,9 @@ def test_output_jobs_wait_for_the_first_compiled_call(tmp_path):
     from sphlab.simulation import Simulation
     starts = []
     original = BackgroundOutputs.start
-    BackgroundOutputs.start = lambda self: (starts.append(sim.t), original(self))[1]
-    try:  # 1000 steps; the first compiled call takes 16
-        sim = Simulation(sphlab.load_case("plate", overrides={"geometry.np": 8, "time.t_end": 0.01, "time.dt": 1e-5,
-                                                              "output.plots": False}), tmp_path / "run")
-        sim.run()
-    finally:
-        BackgroundOutputs.start = original
+    monkeypatch.setattr(BackgroundOutputs, "start", lambda self: (starts.append(sim.t), original(self))[1])
+    # 1000 steps; the first compiled call takes 16
+    sim = Simulation(sphlab.load_case("plate", overrides={"geometry.np": 8, "time.t_end": 0.01, "time.dt": 1e-5,
+                                                          "output.plots": False}), tmp_path / "run")
+    sim.run()
     assert 0.0 < starts[0] < 0.01, starts  # after the first compiled call, long before the end

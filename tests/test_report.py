@@ -10,6 +10,7 @@ import pytest
 
 import sphlab
 from sphlab import plots, report
+from sphlab.io import run_folder
 from sphlab.cli import main
 from sphlab.config import CaseError
 
@@ -36,16 +37,16 @@ def test_animation_frames_drawn_during_the_run_show_the_snapshots(tmp_path):
     sim.run()
     live = sim.frames
     assert live is not None and live.field == "speed"
-    snaps, _ = plots.snapshot_times(sim.run_dir)
+    snaps, _ = run_folder.snapshot_times(sim.run_dir)
     assert len(snaps) == 5 and sorted(live.pixels) == list(range(5))  # t = 0, 0.01, ..., 0.04
-    params, summary = plots.load_run(sim.run_dir)
+    params, summary = run_folder.load_run(sim.run_dir)
     again = plots.FrameRecorder(params, summary, live.field, live.limits)
     for k, snap in enumerate(snaps):
         t, _, fields = read_snapshot(snap)
         again.add(k, t, fields)
         assert np.array_equal(again.pixels[k], live.pixels[k]), f"frame {k}"
     assert not np.array_equal(live.pixels[0], live.pixels[4])  # the water moved
-    assert plots.animation_path(sim.run_dir).stat().st_mtime >= snaps[-1].stat().st_mtime
+    assert run_folder.animation_path(sim.run_dir).stat().st_mtime >= snaps[-1].stat().st_mtime
 
 
 @pytest.fixture()
@@ -66,7 +67,7 @@ def test_run_writes_report_figures_and_animation(run_dir):
     assert (run_dir / "report.html").is_file()
     assert (run_dir / "plots" / "fields.png").is_file()
     assert (run_dir / "plots" / "front_height.png").is_file()
-    anim = plots.animation_path(run_dir)
+    anim = run_folder.animation_path(run_dir)
     assert anim is not None and anim.stat().st_size > 0
 
 
@@ -107,7 +108,7 @@ def test_report_in_headless_chromium(run_dir, tmp_path):
             assert complete and width > 0, f"image {alt} did not load"
         alts = {alt for alt, _, _ in state}
         assert {"plots/fields.png", "plots/front_height.png"} <= alts
-        if plots.animation_path(run_dir).suffix == ".gif":
+        if run_folder.animation_path(run_dir).suffix == ".gif":
             assert "plots/animation.gif" in alts
         else:
             assert driver.execute_script("return document.querySelectorAll('video').length;") == 1

@@ -169,6 +169,8 @@ def call_with_literals(dispatcher, literal_positions: tuple[int, ...], *args):
     return entry(*args)
 
 
+_LOADED: list = []  # compile results loaded from the cache files (their code must stay mapped)
+
 _COMPILE_CHILD = """
 import importlib, pickle, sys
 module, name, sig = pickle.loads(sys.stdin.buffer.read())
@@ -214,9 +216,6 @@ def _from_cache_file(dispatcher, sig: tuple):
         return dispatcher.compile(sig)
     _LOADED.append(loaded)  # the loaded code lives as long as its compile result
     return loaded.entry_point
-
-
-_LOADED: list = []
 
 
 SERIAL_BELOW = 1000

@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 
 from .config import CaseError  # noqa: E402
 from .io.atomic import atomic_path  # noqa: E402
-from .io.run_folder import ANIMATION_NAME, animation_path, load_run, read_probe, snapshot_times  # noqa: E402,F401
+from .io.run_folder import ANIMATION_NAME, load_run, read_probe, snapshot_times  # noqa: E402
 from .io.snapshots import list_snapshots, read_snapshot  # noqa: E402
 from .particles import FLUID  # noqa: E402
 

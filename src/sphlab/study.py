@@ -79,7 +79,7 @@ def _warm_up(kernel: str) -> None:
 
 def _run_one(kernel: str, arrangement: str, n: int, run_dir: Path,
              overrides: dict[str, Any]) -> dict[str, Any]:
-    values = {"geometry.np": n, "physics.kernel": kernel, "boundary.virtual": arrangement, "time.dt": PAPER_DT,
+    values = {"geometry.np": n, "physics.kernel": kernel, "boundary.virtual": arrangement,
               "output.plots": False, "output.vtk": False, "output.every": STUDY_OUTPUT_EVERY}
     values.update(overrides)
     case = load_case("plate", overrides=values)
@@ -276,7 +276,7 @@ def plate_study(out_dir: str | Path | None = None, quick: bool = False,
     kernels = tuple(kernels) if kernels is not None else (QUICK_KERNELS if quick else KERNEL_NAMES)
     nps = tuple(int(n) for n in nps) if nps is not None else (QUICK_NPS if quick else PAPER_NPS)
     arrangements = tuple(arrangements)
-    overrides = dict(overrides or {})
+    overrides = {"time.dt": PAPER_DT, **(overrides or {})}
     for k in kernels:
         if k not in KERNELS:
             raise ValueError(f"unknown kernel {k!r}; expected one of {', '.join(KERNEL_NAMES)}")
@@ -289,9 +289,8 @@ def plate_study(out_dir: str | Path | None = None, quick: bool = False,
     out_dir.mkdir(parents=True, exist_ok=True)
 
     mode = "quick" if quick else "full"
-    settings = {"time.dt": PAPER_DT, "output.every": STUDY_OUTPUT_EVERY, "output.plots": False, "output.vtk": False,
-                **overrides}
-    probe = load_case("plate", overrides={"geometry.np": nps[0], "time.dt": PAPER_DT, **overrides}).params
+    settings = {"output.every": STUDY_OUTPUT_EVERY, "output.plots": False, "output.vtk": False, **overrides}
+    probe = load_case("plate", overrides={"geometry.np": nps[0], **overrides}).params
     log(f"plate study ({mode}): np {', '.join(map(str, nps))}; kernels {', '.join(kernels)}; "
         f"virtual particles {', '.join(arrangements)}")
     stop = (f"to steady state (max |dT/dt| < {probe['steady.tol']:g} °C/s) or t = {probe['time.t_end']:g} s"
