@@ -110,6 +110,33 @@ def test_a_run_executes_the_cache_files_code_even_on_a_cold_cache(tmp_path):
     assert loaded == 2  # the time loop and the one-off evaluation, from the cache files
 
 
+def test_the_kernels_run_as_plain_python_with_the_jit_disabled(tmp_path):
+    """``NUMBA_DISABLE_JIT=1`` (stepping through the kernels with a debugger) runs the same time
+    loop as plain Python: 10 steps of a tiny dam break agree with the compiled run to 1e-12 of
+    each field's scale (the same operations; only the vectorised sums add in another order, a
+    few roundings of 1e-16 per step)."""
+    import os
+    import subprocess
+    import sys
+
+    from sphlab.io.snapshots import list_snapshots, read_snapshot
+    argv = ["dambreak", "--set", "geometry.dx=0.0114", "--set", "geometry.tank_length=0.3", "--set", "time.t_end=0.002",
+            "--set", "output.every=0.001", "--set", "output.plots=false", "--set", "output.vtk=false", "--quiet"]
+    finals = []
+    for name, extra in (("plain", {"NUMBA_DISABLE_JIT": "1"}), ("compiled", {})):
+        env = dict(os.environ, **extra)  # the suite's cache: the compiled run loads what other tests compiled
+        done = subprocess.run([sys.executable, "-m", "sphlab.cli", "run", *argv, "-o", str(tmp_path / name)], env=env,
+                              capture_output=True, text=True, timeout=900)
+        assert done.returncode == 0, done.stderr
+        t, step, data = read_snapshot(list_snapshots(tmp_path / name)[-1])
+        finals.append((t, step, data))
+    (t_a, step_a, a), (t_b, step_b, b) = finals
+    assert (t_a, step_a) == (t_b, step_b) and step_a >= 5
+    for field in ("x", "v", "rho", "p"):
+        scale = float(np.max(np.abs(b[field])))
+        assert np.max(np.abs(a[field] - b[field])) <= 1e-12 * scale, field
+
+
 # -- the thread count chosen by timing ------------------------------------------------------------
 
 def test_thread_chooser_keeps_the_faster_count_and_follows_the_load(monkeypatch):
