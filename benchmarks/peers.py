@@ -152,7 +152,7 @@ def run_pysph(t_end: float | None, out: Path) -> dict[str, Any]:
     from pysph.sph.scheme import WCSPHScheme
 
     from sphlab.cases.dambreak import CASE as DAMBREAK
-    from sphlab.cases.dambreak import surge_front
+    from sphlab.cases.dambreak.case import surge_front
     from sphlab.particles import FLUID
 
     case = _sphlab_case(t_end)

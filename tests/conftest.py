@@ -2,7 +2,7 @@
 
 import os
 
-from sphlab.report import STRICT_ENV
+from sphlab.post.report import STRICT_ENV
 
 # A run whose animation or report.html cannot be written logs a warning and still succeeds; in
 # the tests (and in the processes they start, which inherit the environment) it raises, so that

@@ -188,7 +188,7 @@ def test_cases_show_prints_valid_toml(name, capsys):
     table = tomllib.loads(out)
     assert table["case"] == name
     # every key of the case, once, at its default: the printout is a complete case file
-    from sphlab.case import builtin_cases
+    from sphlab.cases import builtin_cases
     from sphlab.config import flatten
     flat = flatten(table)
     del flat["case"]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from sphlab.case import builtin_cases
+from sphlab.cases import builtin_cases
 from sphlab.cli import main
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"

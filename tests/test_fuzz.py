@@ -24,7 +24,7 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from sphlab.case import builtin_cases  # noqa: E402
+from sphlab.cases import builtin_cases  # noqa: E402
 from sphlab.cli import main  # noqa: E402
 from sphlab.fluid import WeaklyCompressible  # noqa: E402
 from sphlab.schemes import HeatConduction  # noqa: E402

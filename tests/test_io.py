@@ -241,7 +241,7 @@ def test_output_thread_yields_to_the_solver(tmp_path):
 
     from sphlab.io.background import NICENESS, BackgroundOutputs
     main = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
-    outputs = BackgroundOutputs(tmp_path, vtk=False, plots=False)
+    outputs = BackgroundOutputs(tmp_path)
     try:
         worker = outputs._pool.submit(lambda: os.getpriority(os.PRIO_PROCESS, threading.get_native_id())).result()
     finally:
@@ -259,7 +259,7 @@ def test_output_jobs_wait_for_the_first_compiled_call(tmp_path, monkeypatch):
     import threading
 
     from sphlab.io.background import BackgroundOutputs
-    outputs = BackgroundOutputs(tmp_path, vtk=False, plots=False)
+    outputs = BackgroundOutputs(tmp_path)
     written = threading.Event()
 
     def write():
@@ -275,7 +275,7 @@ def test_output_jobs_wait_for_the_first_compiled_call(tmp_path, monkeypatch):
         outputs.close_snapshots()
     finally:
         outputs.close()
-    waiting = BackgroundOutputs(tmp_path, vtk=False, plots=False)
+    waiting = BackgroundOutputs(tmp_path)
     done = threading.Event()
     waiting.snapshot(lambda: done.set() or tmp_path / "x.h5", tmp_path / "x.h5")
     waiting.close()  # never started by hand: closing runs the queued job

@@ -36,7 +36,7 @@ def test_editing_a_physics_term_moves_the_cache(tmp_path):
 def test_editing_plotting_code_keeps_the_cache(tmp_path):
     pkg = _copy_package(tmp_path)
     before = _jit.source_hash(pkg)
-    plots = pkg / "plots.py"
+    plots = pkg / "post" / "plotting.py"
     plots.write_text(plots.read_text() + "\n# an edit\n")
     assert _jit.source_hash(pkg) == before
 

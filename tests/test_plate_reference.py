@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import sphlab
-from sphlab.cases.plate import PlateCase, lattice
+from sphlab.cases.plate.case import PlateCase, lattice
 from sphlab.io import list_snapshots, read_particles
 from sphlab.particles import FLUID
 from sphlab.reference.heat import plate_steady

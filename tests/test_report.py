@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import sphlab
-from sphlab import plots, report
+from sphlab.post import animation, plotting, report
 from sphlab.io import run_folder
 from sphlab.cli import main
 from sphlab.config import CaseError
@@ -32,15 +32,15 @@ def test_animation_frames_drawn_during_the_run_show_the_snapshots(tmp_path):
     its own snapshot's state, at its own time. And the run's animation was encoded from them."""
     import numpy as np
     from sphlab.io.snapshots import read_snapshot
-    from sphlab.simulation import Simulation
-    sim = Simulation(sphlab.load_case("dambreak", overrides=TINY), tmp_path / "db")
+    from sphlab.runner import simulation
+    sim = simulation(sphlab.load_case("dambreak", overrides=TINY), tmp_path / "db")
     sim.run()
-    live = sim.frames
+    live = sim.outputs.recorder
     assert live is not None and live.field == "speed"
     snaps, _ = run_folder.snapshot_times(sim.run_dir)
     assert len(snaps) == 5 and sorted(live.pixels) == list(range(5))  # t = 0, 0.01, ..., 0.04
     params, summary = run_folder.load_run(sim.run_dir)
-    again = plots.FrameRecorder(params, summary, live.field, live.limits)
+    again = animation.FrameRecorder(params, summary, live.field, live.limits)
     for k, snap in enumerate(snaps):
         t, _, fields = read_snapshot(snap)
         again.add(k, t, fields)
@@ -72,7 +72,7 @@ def test_run_writes_report_figures_and_animation(run_dir):
 
 
 def test_report_references_every_png(copy_dir):
-    plots.field_figure(copy_dir, "rho", 0.02)  # one more figure: the report must pick it up
+    plotting.field_figure(copy_dir, "rho", 0.02)  # one more figure: the report must pick it up
     text = report.write_report(copy_dir).read_text(encoding="utf-8")
     pngs = sorted(p.name for p in (copy_dir / "plots").glob("*.png"))
     assert len(pngs) >= 3
@@ -121,16 +121,16 @@ def test_report_in_headless_chromium(run_dir, tmp_path):
 
 
 def test_field_figure_any_field_and_time(run_dir, tmp_path):
-    out = plots.field_figure(run_dir, "p", 0.021, out=tmp_path / "p.png")
+    out = plotting.field_figure(run_dir, "p", 0.021, out=tmp_path / "p.png")
     assert out.stat().st_size > 1000
-    default = plots.field_figure(run_dir, out=tmp_path / "default.png")  # speed at the last time
+    default = plotting.field_figure(run_dir, out=tmp_path / "default.png")  # speed at the last time
     assert default.is_file()
     with pytest.raises(CaseError, match="fields: .*rho"):
-        plots.field_figure(run_dir, "no_such_field", out=tmp_path / "x.png")
+        plotting.field_figure(run_dir, "no_such_field", out=tmp_path / "x.png")
 
 
 def test_animation_has_one_frame_per_snapshot(copy_dir):
-    path = plots.animate(copy_dir, "p", max_frames=3, fmt="gif")
+    path = animation.animate(copy_dir, "p", max_frames=3, fmt="gif")
     from PIL import Image
     with Image.open(path) as im:
         assert im.n_frames == 3
@@ -140,12 +140,12 @@ def test_animation_has_one_frame_per_snapshot(copy_dir):
 def test_gif_without_ffmpeg(copy_dir, monkeypatch):
     import sys
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # as if imageio-ffmpeg were not installed
-    assert plots.animate(copy_dir, max_frames=2).suffix == ".gif"
+    assert animation.animate(copy_dir, max_frames=2).suffix == ".gif"
 
 
 def test_mp4_with_ffmpeg(copy_dir):
     pytest.importorskip("imageio_ffmpeg", reason="MP4 needs the optional extra: pip install sphlab[video]")
-    path = plots.animate(copy_dir, max_frames=3)
+    path = animation.animate(copy_dir, max_frames=3)
     assert path.name == "animation.mp4" and path.stat().st_size > 1000
     assert not (copy_dir / "plots" / "animation.gif").exists()  # one animation per run
     assert '<video controls' in report.render(copy_dir)

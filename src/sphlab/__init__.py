@@ -6,11 +6,10 @@
 >>> result.summary["metrics"]["max_abs_error"]
 """
 
-__version__ = "0.1.0"
+from ._version import __version__
+from .cases import Case, load_case
+from .kernels import KERNELS
+from .particles import Particles
+from .runner import resume, run
 
-from .case import Case, load_case  # noqa: E402
-from .kernels import KERNELS  # noqa: E402
-from .particles import Particles  # noqa: E402
-from .simulation import run  # noqa: E402
-
-__all__ = ["Case", "KERNELS", "Particles", "load_case", "run", "__version__"]
+__all__ = ["Case", "KERNELS", "Particles", "load_case", "resume", "run", "__version__"]

@@ -36,7 +36,7 @@ def _overrides(items):
 
 
 def cmd_cases(args) -> int:
-    from .case import builtin_cases
+    from .cases import builtin_cases
     from .config import describe
     cases = builtin_cases()
     if args.show:
@@ -74,21 +74,21 @@ def _check_output(out: Path) -> None:
 
 
 def cmd_run(args) -> int:
-    from .case import load_case
-    from .simulation import Simulation
+    from .cases import load_case
+    from .runner import run
     case = load_case(args.case, overrides=_overrides(args.set))
     if args.output is not None:
         if not args.output.strip():
             from .config import CaseError
             raise CaseError("-o needs a folder name (an empty name would mean the current folder)")
         _check_output(Path(args.output))
-    result = Simulation(case, args.output, progress=not args.quiet).run()
+    result = run(case, args.output, progress=not args.quiet)
     _print_metrics(result)
     return EXIT_OK
 
 
 def cmd_resume(args) -> int:
-    from .simulation import resume
+    from .runner import resume
     result = resume(args.dir, progress=not args.quiet)
     _print_metrics(result)
     return EXIT_OK
@@ -111,8 +111,9 @@ def cmd_export(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .plots import case_figures, field_figure
-    from .report import write_report
+    from .post.plotting import field_figure
+    from .post.presentation import case_figures
+    from .post.report import write_report
     d = _run_dir(args.dir)
     if args.field is None and args.time is None:
         paths = case_figures(d)
@@ -126,8 +127,8 @@ def cmd_plot(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from .plots import animate
-    from .report import write_report
+    from .post.animation import animate
+    from .post.report import write_report
     d = _run_dir(args.dir)
     print(animate(d, args.field, max_frames=args.frames, fps=args.fps, fmt="gif" if args.gif else None))
     if (d / "summary.json").is_file():
@@ -136,7 +137,7 @@ def cmd_animate(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .report import write_report
+    from .post.report import write_report
     print(write_report(_run_dir(args.dir)))
     return EXIT_OK
 

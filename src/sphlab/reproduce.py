@@ -28,7 +28,7 @@ import numpy as np
 
 from .io.atomic import atomic_path, atomic_write_json, atomic_write_text
 from .reference.paper import CITATION as PAPER_CITATION
-from .report import checks_table, esc, fmt, image, page, table, verdict_badge
+from .post.report import checks_table, esc, fmt, image, page, table, verdict_badge
 
 PLATE_NPS = (50, 60, 70, 80, 90)
 TANK_RUNS = [(form, kernel) for form in ("modified", "standard") for kernel in ("cubic_spline", "quintic_spline")]
@@ -72,14 +72,15 @@ def _paper_x_exp() -> dict[tuple[int, float], dict[str, float]]:
 
 def _run(case: str, settings: dict[str, Any], out: Path, log: Callable[[str], None]) -> dict[str, Any]:
     """Run one case; return the summary (or the failure), the checks and the CPU time."""
-    from .case import load_case
-    from .simulation import Diverged, Simulation
+    from .cases import load_case
+    from .runner import run
+    from .simulation import Diverged
     from .validate import check_summary
 
     c = load_case(case, overrides={"output.vtk": False, **settings})
     cpu0, wall0 = time.process_time(), time.perf_counter()
     try:
-        summary = Simulation(c, out, progress=False).run().summary
+        summary = run(c, out, progress=False).summary
     except Diverged as exc:
         summary = {"case": case, "status": "diverged", "metrics": {}, "info": c.info, "message": str(exc)}
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0

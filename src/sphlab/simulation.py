@@ -24,7 +24,7 @@ the same bits whatever its wall-clock timing, after a resume, and with any numbe
 
 Checkpoints (``output.checkpoint_every``, s of simulated time; 0 = none; ``"auto"``, the default:
 every 10 % of ``time.t_end``, once the run has taken a minute of wall time, so short runs write
-none) go to ``RUN_DIR/checkpoints/`` (latest two kept); :func:`resume` continues from the newest.
+none) go to ``RUN_DIR/checkpoints/`` (latest two kept); :func:`sphlab.resume` continues from the newest.
 """
 
 from __future__ import annotations
@@ -38,19 +38,19 @@ import signal
 import sys
 import threading
 import time
-import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
-from . import __version__, _jit
-from .case import Case
+from . import _jit
+from ._version import __version__
+from .cases.base import Case
 from .config import CaseError
 from .io.atomic import TEMP_GLOB, atomic_write_json, atomic_write_text
-from .io.background import BackgroundOutputs
+from .io.background import BackgroundOutputs, OutputHooks
 from .io.checkpoint import (
     CHECKPOINT_DIR,
     CheckpointError,
@@ -191,8 +191,12 @@ class Simulation:
     """Owns the state of one run and advances it to the end time or a stop condition."""
 
     def __init__(self, case: Case, out: str | Path | None = None, *, progress: bool = True,
-                 log=None):
+                 log=None, outputs: OutputHooks | None = None):
+        """``outputs``: what the run does beside its own files (ParaView files, figures,
+        animation, report: :class:`sphlab.post.outputs.CaseOutputs`, which :func:`sphlab.run`
+        passes); by default nothing."""
         self.case = case
+        self.outputs = outputs if outputs is not None else OutputHooks()
         self.particles = case.particles
         self.scheme = case.scheme
         self.run_dir = Path(out) if out is not None else default_run_dir(case.name)
@@ -214,9 +218,7 @@ class Simulation:
         self._signal: int | None = None
         self._wall_before = 0.0  # wall time of the earlier sessions of a resumed run
         self._stepping_before = 0.0
-        self._outputs: BackgroundOutputs | None = None  # VTK files and the plotting import, beside the solver
-        self._frames = False  # the snapshots go to the animation's frame recorder too
-        self.frames = None  # that recorder (sphlab.plots.FrameRecorder), once the run has ended
+        self._outputs: BackgroundOutputs | None = None  # the snapshots and the output hooks, beside the solver
 
     # -- set-up --------------------------------------------------------------------------------
     def warn(self, message: str) -> None:
@@ -373,29 +375,6 @@ class Simulation:
         p = self.particles
         return int(1.1 * (sum(a.nbytes for a in p.arrays().values()) + 4 * 8 * p.n)) + 65536
 
-    def _frame_recorder(self):
-        """The recorder of the animation's frames, drawn beside the solver as the snapshots are
-        written (cases with an animation whose colour scale is known before the run), or None.
-        It draws the snapshots that the animation of the whole run shows. Made on the output
-        thread (it loads the plotting library)."""
-        from .plots import ANIMATION_FRAMES, FrameRecorder, animation_limits, default_field, frame_pick
-        params = dict(self.case.params, case=self.case.name)
-        field = default_field(self.case.name)
-        limits = animation_limits(params, self.case.info, field)
-        if limits is None:
-            return None
-        wanted = {int(k) for k in frame_pick(self._expected_snapshots(), ANIMATION_FRAMES)}
-        return FrameRecorder(params, {"info": self.case.info}, field, limits, wanted=wanted)
-
-    def _expected_snapshots(self) -> int:
-        """The number of snapshots of a run to t_end (the loop's schedule: t = 0, every
-        output_every before t_end, t_end)."""
-        every, t_end = self.case.output_every, self.case.t_end
-        n = max(int(t_end // every) - 2, 1)  # below the answer; the loop settles the rounding
-        while min(every * n, t_end) < t_end:
-            n += 1
-        return n + 1
-
     def write_snapshot(self) -> None:
         """Snapshot of the current state: its fields and a copy of the particles are taken here,
         the file is written beside the solver (:mod:`sphlab.io.background`)."""
@@ -409,10 +388,11 @@ class Simulation:
             else:
                 copy = self.particles.copy()
                 args = (self.run_dir, self.snapshot_index, self.t, self.steps, copy)
-                frame = None
-                if self._frames:
-                    frame = (self.snapshot_index, self.t, {"x": copy.x, "kind": copy.kind, "v": copy.v, **extra})
-                self._outputs.snapshot(lambda: write_snapshot(*args, extra=extra), target, frame)
+                fields = None
+                if self.outputs.wants_fields:
+                    fields = {"x": copy.x, "kind": copy.kind, "v": copy.v, **extra}
+                self._outputs.snapshot(lambda: write_snapshot(*args, extra=extra), target, self.snapshot_index, self.t,
+                                       fields)
         self.snapshot_index += 1
 
     def _raise_output_failure(self) -> None:
@@ -672,11 +652,7 @@ class Simulation:
                 self.warn(message)
             if not _jit.is_cached():
                 self.log("compiling kernels, first run only ...")
-            from .report import ANIMATED_CASES
-            plots = bool(case.params.get("output.plots", False))
-            self._frames = plots and case.name in ANIMATED_CASES
-            self._outputs = BackgroundOutputs(self.run_dir, vtk=bool(case.params.get("output.vtk", False)),
-                                              plots=plots, animation=self._frame_recorder if self._frames else None)
+            self._outputs = BackgroundOutputs(self.run_dir, self.outputs)
             if not resuming:
                 case.definition.on_start(self)
                 self.write_snapshot()
@@ -785,14 +761,16 @@ class Simulation:
 
     # -- resume --------------------------------------------------------------------------------
     @classmethod
-    def from_run_dir(cls, run_dir: str | Path, *, progress: bool = True, log=None) -> "Simulation":
-        """A simulation that continues the run in ``run_dir`` from its newest checkpoint.
+    def from_run_dir(cls, run_dir: str | Path, *, progress: bool = True, log=None,
+                     outputs: Callable[[Case], OutputHooks] | None = None) -> "Simulation":
+        """A simulation that continues the run in ``run_dir`` from its newest checkpoint
+        (``outputs(case)``: its output hooks, see :meth:`__init__`).
 
         Raises CaseError when the folder is not a run folder, has no usable checkpoint, or its
         case.toml no longer matches the checkpoint."""
         import tomllib
 
-        from .case import load_case
+        from .cases import load_case
         run_dir = Path(run_dir)
         if not (run_dir / "case.toml").is_file():
             raise CaseError(f"{run_dir} is not a run folder (no case.toml in it)")
@@ -813,7 +791,7 @@ class Simulation:
                             f"resume needs the case the run started with")
         if set(arrays) != set(case.particles.arrays()) or len(arrays["x"]) != case.particles.n:
             raise CaseError(f"checkpoint {path} does not match the particles of {run_dir}/case.toml")
-        sim = cls(case, run_dir, progress=progress, log=log)
+        sim = cls(case, run_dir, progress=progress, log=log, outputs=outputs(case) if outputs else None)
         sim._resume_from = (path, arrays, state)
         return sim
 
@@ -911,33 +889,13 @@ class Simulation:
             self.summary["last_good"] = str(self.last_good_path)
         with self._writing(self.run_dir / "summary.json"):
             atomic_write_json(self.run_dir / "summary.json", self.summary)
-        if ok:
-            if self.case.params.get("output.vtk", False):
-                from .io.export import export_vtk
-                with self._writing(self.run_dir / "export"):
-                    written = {}
-                    if self._outputs is not None:
-                        self._outputs.wait()
-                        written = self._outputs.vtk_written
-                    export_vtk(self.run_dir, written)
-            if self.case.params.get("output.plots", False):
-                with self._writing(self.run_dir / "plots"), warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    self.case.definition.plots(self.run_dir)
-            from .report import after_run  # the animation (cases that move) and report.html
-            recorded = None
-            if self._outputs is not None:
-                if self._outputs.animation_failed is not None:
-                    exc = self._outputs.animation_failed
-                    from .report import _strict
-                    if _strict():  # the test suite: a failure of the live frames is a bug to see
-                        raise exc
-                    self.log(f"warning: the animation's frames were not drawn during the run "
-                             f"({exc.__class__.__name__}: {exc}); drawing them from the snapshots")
-                else:
-                    recorded = self.frames = self._outputs.animation
-            after_run(self.run_dir, figures=self.case.params.get("output.plots", False), log=self.log,
-                      recorded=recorded)
+        if ok:  # the outputs beyond the run's own files (figures, report...)
+            self.outputs.after_run(self.run_dir, self._wait_all_outputs, self._writing, self.log)
+
+    def _wait_all_outputs(self) -> None:
+        """Every output job is done (the first error of the hooks' jobs raised)."""
+        if self._outputs is not None:
+            self._outputs.wait()
 
     def _progress_bar(self):
         if not self.progress or not sys.stderr.isatty():
@@ -948,26 +906,10 @@ class Simulation:
                                "[{elapsed}<{remaining}, {postfix}]", file=sys.stderr, leave=False)
 
 
-def run(case: Case, out: str | Path | None = None, *, progress: bool = False) -> Result:
-    """Run a case into the folder ``out`` (default ``runs/<case>-<timestamp>``)."""
-    return Simulation(case, out, progress=progress).run()
-
-
-def resume(run_dir: str | Path, *, progress: bool = False, log=None) -> Result:
-    """Continue the run in ``run_dir`` from its newest checkpoint to the end; the summary is the
-    one an uninterrupted run writes (its wall times add up the sessions).
-
-    A run that already finished (summary status "ok") is not run again: its result is returned.
-    """
-    import json
-    run_dir = Path(run_dir)
-    summary_path = run_dir / "summary.json"
-    if summary_path.is_file():
-        try:
-            summary = json.loads(summary_path.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            summary = {}
-        if isinstance(summary, dict) and summary.get("status") == "ok":
-            from .case import load_case
-            return Result(run_dir, summary, load_case(run_dir / "case.toml"))
-    return Simulation.from_run_dir(run_dir, progress=progress, log=log).run()
+def snapshot_count(output_every: float, t_end: float) -> int:
+    """The number of snapshots of a run to ``t_end`` (the loop's schedule: t = 0, every
+    ``output_every`` before t_end, t_end)."""
+    n = max(int(t_end // output_every) - 2, 1)  # below the answer; the loop settles the rounding
+    while min(output_every * n, t_end) < t_end:
+        n += 1
+    return n + 1

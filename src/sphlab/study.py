@@ -36,10 +36,11 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from .case import load_case
+from .cases import load_case
 from .io.atomic import atomic_write_json, atomic_write_text
 from .kernels import KERNELS
-from .simulation import Diverged, default_run_dir, run
+from .runner import run
+from .simulation import Diverged, default_run_dir
 
 KERNEL_NAMES = tuple(KERNELS)
 """The five kernels of the paper's Table 1."""

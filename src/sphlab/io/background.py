@@ -3,9 +3,10 @@ the end of the run would otherwise wait for.
 
 The compiled time loop releases Python's lock (``nogil``), so this thread runs on another core
 while the solver steps. Once the run's first compiled call has loaded the kernels
-(:meth:`BackgroundOutputs.start`), it loads the plotting library (a few tenths of a second at the
-end otherwise), writes each snapshot (a copy of the state, taken on the run's thread), then its
-ParaView file, and draws the snapshot's frame of the animation (cases that have one). A snapshot's write is mostly waiting for the disk (its two fsyncs: 47 of the 53 ms
+(:meth:`BackgroundOutputs.start`), it runs the hooks' start (the layer above loads the plotting
+library there: a few tenths of a second at the end otherwise), writes each snapshot (a copy of
+the state, taken on the run's thread), then hands it to the hooks (:class:`OutputHooks`: the
+ParaView file, the snapshot's frame of the animation). A snapshot's write is mostly waiting for the disk (its two fsyncs: 47 of the 53 ms
 of a dam-break snapshot), which the solver no longer waits for. Jobs run in order; after a failed
 snapshot no later one is written, and the run's thread raises the failure (with the file's name)
 at its next snapshot, checkpoint or the end. The run waits for every job before its final figures
@@ -38,30 +39,42 @@ def _yield_to_solver() -> None:
             pass
 
 
-def _load_plotting() -> None:
-    from .. import plots  # noqa: F401  (matplotlib, with the Agg backend)
+class OutputHooks:
+    """What a run does beside its own files, filled in by the layer above the time loop
+    (:class:`sphlab.post.outputs.CaseOutputs`: ParaView files, the animation's frames, the
+    figures and the report). The base does nothing: a run then writes its snapshots,
+    checkpoints, probes and summary only."""
+
+    wants_fields = False  # on_snapshot needs the snapshot's arrays (a copy taken on the run's thread)
+
+    def on_start(self) -> None:
+        """On the output thread, once the run's first compiled call has returned (e.g. load the
+        plotting library)."""
+
+    def on_snapshot(self, path: Path, index: int, t: float, fields: dict | None) -> None:
+        """On the output thread, after snapshot ``index`` (time ``t``) is written to ``path``. An
+        exception here is raised by :meth:`BackgroundOutputs.wait`."""
+
+    def after_run(self, run_dir: Path, wait: Callable[[], None], writing: Callable, log: Callable[[str], None]) -> None:
+        """On the run's thread, at the end of a run that finished (its summary is written):
+        ``wait()`` waits for the output jobs (raising the first error of the hooks' own jobs),
+        ``writing(what)`` is the context that turns a failed write of ``what`` into the run's
+        one-line error, ``log`` prints a line."""
 
 
 class BackgroundOutputs:
     """Jobs of one run folder, done in order on one thread."""
 
-    def __init__(self, run_dir: Path, *, vtk: bool, plots: bool, animation: Callable[[], object] | None = None):
-        """``animation``: makes the :class:`~sphlab.plots.FrameRecorder` that draws the frames
-        (called on the output thread, after the plotting library is loaded)."""
+    def __init__(self, run_dir: Path, hooks: OutputHooks | None = None):
         self.run_dir = Path(run_dir)
-        self.vtk = vtk
-        self.vtk_written: dict[str, tuple[float, str]] = {}
-        self.animation = None  # the FrameRecorder, once made
-        self.animation_failed: BaseException | None = None
+        self.hooks = hooks if hooks is not None else OutputHooks()
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sphlab-outputs",
                                         initializer=_yield_to_solver)
         self._jobs: list[Future] = []
         self.failed: tuple[Path, BaseException] | None = None  # the first snapshot that could not be written
         self._go = threading.Event()  # set by start(): the jobs queued so far may run
-        if plots:
-            self._jobs.append(self._pool.submit(self._after_start, _load_plotting))
-            if animation is not None:
-                self._jobs.append(self._pool.submit(self._after_start, self._make_animation, animation))
+        if type(self.hooks).on_start is not OutputHooks.on_start:  # hooks with work to start
+            self._jobs.append(self._pool.submit(self._after_start, self.hooks.on_start))
 
     def start(self) -> None:
         """Let the jobs run. Until then they wait: the run's first compiled call loads the
@@ -73,18 +86,13 @@ class BackgroundOutputs:
         self._go.wait()
         job(*args)
 
-    def _make_animation(self, make: Callable[[], object]) -> None:
-        try:
-            self.animation = make()
-        except Exception as exc:  # no frames: the end of the run draws the animation from the files
-            self.animation_failed = exc
+    def snapshot(self, write: Callable[[], Path], path: Path, index: int = 0, t: float = 0.0,
+                 fields: dict | None = None) -> None:
+        """Write a snapshot (``write()`` writes the file ``path``), then hand it to the hooks
+        (``fields``: its arrays, where the hooks want them)."""
+        self._jobs.append(self._pool.submit(self._after_start, self._snapshot, write, Path(path), index, t, fields))
 
-    def snapshot(self, write: Callable[[], Path], path: Path, frame: tuple | None = None) -> None:
-        """Write a snapshot (``write()`` writes the file ``path``), then its ParaView file and
-        its animation frame (``frame`` = (index, t, fields))."""
-        self._jobs.append(self._pool.submit(self._after_start, self._snapshot, write, Path(path), frame))
-
-    def _snapshot(self, write: Callable[[], Path], path: Path, frame: tuple | None) -> None:
+    def _snapshot(self, write: Callable[[], Path], path: Path, index: int, t: float, fields: dict | None) -> None:
         if self.failed is not None:
             return
         try:
@@ -92,15 +100,7 @@ class BackgroundOutputs:
         except BaseException as exc:
             self.failed = (path, exc)
             return
-        if self.vtk:
-            from .export import write_vtu
-            self.vtk_written[path.name] = write_vtu(self.run_dir, path)
-        if (frame is not None and self.animation is not None and self.animation_failed is None
-                and frame[0] in self.animation.wanted):
-            try:
-                self.animation.add(*frame)
-            except Exception as exc:  # a frame that cannot be drawn is drawn again from the files
-                self.animation_failed = exc
+        self.hooks.on_snapshot(path, index, t, fields)
 
     def close_snapshots(self) -> None:
         """Wait until every job queued so far has run (errors stay with their jobs)."""
@@ -109,8 +109,8 @@ class BackgroundOutputs:
             job.exception()
 
     def wait(self) -> None:
-        """Wait for every job; raise the first error of a ParaView file or the plotting import
-        (a failed snapshot is in ``failed``)."""
+        """Wait for every job; raise the first error of the hooks (a ParaView file, the
+        plotting import); a failed snapshot is in ``failed``."""
         self.start()
         jobs, self._jobs = self._jobs, []
         for job in jobs:

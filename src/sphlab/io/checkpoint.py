@@ -32,7 +32,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from .atomic import atomic_write_bytes
 from .snapshots import numbered_files
 

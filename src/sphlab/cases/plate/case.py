@@ -17,17 +17,17 @@ Virtual particle arrangements (``boundary.virtual``):
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..case import Case, CaseDefinition, schema_with
-from ..config import CaseError, Param
-from ..kernels import get_kernel
-from ..particles import FLUID, VIRTUAL, Particles
-from ..reference.heat import plate_steady, plate_transient
-from ..schemes import HeatConduction
+from . import acceptance as validation
+from ..base import Case, CaseDefinition, schema_with
+from ...config import CaseError, Param
+from ...kernels import get_kernel
+from ...particles import FLUID, VIRTUAL, Particles
+from ...reference.heat import plate_steady, plate_transient
+from ...schemes import HeatConduction
 
 SIDES = ("top", "bottom", "left", "right")
 
@@ -81,6 +81,9 @@ def layered_virtual(np_side: int, size: float, layers: int, T_side: dict[str, fl
 
 class PlateCase(CaseDefinition):
     name = "plate"
+    acceptance = validation.CRITERIA
+    reference_settings = validation.REFERENCE_SETTINGS
+    quick_settings = validation.QUICK_SETTINGS
     description = "heat diffusion in a 1 m x 1 m plate, hot top side, against the Fourier series (paper 4.1)"
     schema = schema_with(
         {
@@ -187,10 +190,6 @@ class PlateCase(CaseDefinition):
             "max_rate_final": sim.scheme.max_rate,
             "mean_neighbours": sim.scheme.mean_neighbours(),
         }
-
-    def plots(self, run_dir: Path) -> list[Path]:
-        from ..plots import plate_figures
-        return plate_figures(run_dir)
 
 
 CASE = PlateCase()

@@ -1,7 +1,7 @@
 """``RUN_DIR/report.html``: one self-contained page per run.
 
 It holds the case and its settings (``case.toml``), the metrics with the reference values, the
-tolerances and pass/fail (the acceptance table of :mod:`sphlab.validate`), every figure of
+tolerances and pass/fail (the limits in the case's folder, ``cases/<name>/acceptance.py``), every figure of
 ``plots/`` (embedded as base64 data URIs, so the page can be mailed or moved on its own) and the
 animation. It is written atomically at the end of every run and by ``sphlab report DIR``.
 
@@ -20,27 +20,12 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from . import __version__
-from .io.atomic import atomic_write_text
+from .._version import __version__
+from ..io.atomic import atomic_write_text
+from .presentation import presentation
 
 REPORT_NAME = "report.html"
 EMBED_LIMIT = 25 * 1024 * 1024  # bytes: a larger animation is linked, not embedded
-ANIMATED_CASES = ("dambreak",)  # cases whose run writes an animation at the end
-
-CAPTIONS = {
-    "temperature.png": "Left: SPH temperature of the real particles. Middle: the Fourier-series solution at the "
-                       "same points. Right: the error T_SPH - T_series; it is largest at the two top corners, "
-                       "where the side temperatures jump.",
-    "pressure.png": "Left: SPH pressure of the fluid particles (wall particles in grey). Middle: the exact "
-                    "ρ0 g (H - y) on the same colour scale. Right: every particle's pressure against its depth "
-                    "with the exact profile.",
-    "kinetic_energy.png": "Kinetic energy of the fluid: water at rest should stay at rest; what is left is the "
-                          "acoustic noise of the weakly compressible model, decaying under viscosity.",
-    "fields.png": "Particles coloured by pressure (left) and speed (right) at t = 0.1, 0.2 and 0.3 s; wall "
-                  "particles in grey.",
-    "front_height.png": "Left: surge front Z = x/a against T = n t √(g/a). Right: residual column height "
-                        "H = η/(n² a) at the left wall against τ = t √(g/a). Circles: Martin & Moyce (1952).",
-}
 
 CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;max-width:1200px;
@@ -126,7 +111,7 @@ def page(title: str, body: str) -> str:
 
 
 def checks_table(checks) -> str:
-    """The acceptance checks of :mod:`sphlab.validate` as an HTML table."""
+    """The acceptance checks of a run (:mod:`sphlab.post.acceptance`) as an HTML table."""
     rows = []
     for c in checks:
         verdict = '<span class="pass">pass</span>' if c.passed else '<span class="fail">FAIL</span>'
@@ -143,16 +128,17 @@ def verdict_badge(checks) -> str:
 
 
 # -- the run report ----------------------------------------------------------------------------
-def figure_files(run_dir: Path) -> list[Path]:
-    """``plots/*.png`` of a run: the case's own figures first, then the others (e.g. field_*)."""
+def figure_files(run_dir: Path, own: dict[str, str]) -> list[Path]:
+    """``plots/*.png`` of a run: the case's own figures (the names in ``own``) first, then the
+    others (e.g. field_*)."""
     files = sorted((Path(run_dir) / "plots").glob("*.png"))
-    return sorted(files, key=lambda p: (p.name not in CAPTIONS, p.name))
+    return sorted(files, key=lambda p: (p.name not in own, p.name))
 
 
 def render(run_dir: str | Path) -> str:
     """The HTML text of a run's report."""
-    from .io.run_folder import animation_path, load_run
-    from .validate import check_summary
+    from ..io.run_folder import animation_path, load_run
+    from .acceptance import check_summary
 
     run_dir = Path(run_dir)
     params, summary = load_run(run_dir)
@@ -181,7 +167,7 @@ def render(run_dir: str | Path) -> str:
 
     parts.append("<h2>Validation</h2>")
     if checks:
-        parts.append("<p>The acceptance criteria of this case (<code>sphlab.validate.ACCEPTANCE</code>); "
+        parts.append(f"<p>The acceptance criteria of this case (<code>cases/{esc(case)}/acceptance.py</code>); "
                      "<code>sphlab validate</code> runs them at the reference settings.</p>")
         parts.append(checks_table(checks))
     else:
@@ -195,11 +181,12 @@ def render(run_dir: str | Path) -> str:
         parts.append("<h3>Derived set-up numbers</h3>")
         parts.append(table(["quantity", "value"], [(k, fmt(v)) for k, v in info.items()], numeric=(1,)))
 
-    figures = figure_files(run_dir)
+    captions = presentation(case).captions
+    figures = figure_files(run_dir, captions)
     parts.append("<h2>Figures</h2>")
     if figures:
         for f in figures:
-            parts.append(image(f, f"plots/{f.name}", CAPTIONS.get(f.name, "")))
+            parts.append(image(f, f"plots/{f.name}", captions.get(f.name, "")))
     else:
         parts.append("<p>No figures (the run had <code>output.plots = false</code>; "
                      "<code>sphlab plot DIR</code> draws them).</p>")
@@ -239,7 +226,7 @@ def after_run(run_dir: str | Path, *, figures: bool = True, log: Callable[[str],
               recorded=None) -> None:
     """End-of-run outputs: the animation (cases that move, when figures are drawn; from the
     frames ``recorded`` during the run where it holds them all, see
-    :func:`sphlab.plots.animate`) and the report.
+    :func:`sphlab.post.animation.animate`) and the report.
 
     Called by the simulation after the figures; a failure here is a warning, never a failed run
     (unless the environment variable :data:`STRICT_ENV` is set: then it raises).
@@ -250,9 +237,9 @@ def after_run(run_dir: str | Path, *, figures: bool = True, log: Callable[[str],
         case = json.loads((run_dir / "summary.json").read_text()).get("case")
     except (OSError, ValueError):
         case = None
-    if figures and case in ANIMATED_CASES:
+    if figures and presentation(case or "").animated:
         try:
-            from .plots import animate
+            from .animation import animate
             animate(run_dir, recorded=recorded)
         except Exception as exc:  # a missing animation must not fail a finished run
             if _strict():

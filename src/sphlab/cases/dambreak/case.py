@@ -31,18 +31,18 @@ left wall, plus dx/2.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..case import Case, CaseDefinition, schema_with
-from ..config import CaseError, Param
-from ..fluid import WeaklyCompressible
-from ..particles import FLUID, Particles
-from ..reference import martin_moyce
-from ..reference.hydrostatic import tait_density, tait_hydrostatic_pressure
-from ._fluid import FLUID_SCHEMA, box_walls, fluid_params
+from ..base import Case, CaseDefinition, schema_with
+from ...config import CaseError, Param
+from ...fluid import WeaklyCompressible
+from ...particles import FLUID, Particles
+from ...reference import martin_moyce
+from ...reference.hydrostatic import tait_density, tait_hydrostatic_pressure
+from . import acceptance as validation
+from ..water import FLUID_SCHEMA, box_walls, fluid_params
 
 PRESETS = {
     "modern": {},
@@ -80,6 +80,9 @@ def surge_front(x_floor: np.ndarray, dx: float) -> float:
 
 class DamBreakCase(CaseDefinition):
     name = "dambreak"
+    acceptance = validation.CRITERIA
+    reference_settings = validation.REFERENCE_SETTINGS
+    quick_settings = validation.QUICK_SETTINGS
     description = "collapse of a 0.114 m water column against Martin & Moyce (1952) (paper 4.3)"
     presets = PRESETS
     schema = schema_with(
@@ -177,7 +180,7 @@ class DamBreakCase(CaseDefinition):
         sim.probe_data["height"].append((sim.t, float(height)))
 
     def finish(self, sim) -> dict[str, Any]:
-        from ..io.atomic import atomic_write_text
+        from ...io.atomic import atomic_write_text
         if not sim.probe_data["front"] or sim.probe_data["front"][-1][0] < sim.t - 1e-12:
             self.probe(sim)
         front = np.array(sim.probe_data["front"])
@@ -204,10 +207,6 @@ class DamBreakCase(CaseDefinition):
             "residual_height_final": float(height[-1, 1]),
             "martin_moyce_series": f"n2 = {n2_data}, a = 2.25 in, Froude-scaled to a = {a:.4g} m",
         }
-
-    def plots(self, run_dir: Path) -> list[Path]:
-        from ..plots import dambreak_figures
-        return dambreak_figures(run_dir)
 
 
 CASE = DamBreakCase()

@@ -14,23 +14,26 @@ hydrostatic pressure of the fluid as modelled.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..case import Case, CaseDefinition, schema_with
-from ..config import Param
-from ..fluid import WeaklyCompressible
-from ..particles import FLUID, Particles
-from ..reference.hydrostatic import linear_hydrostatic_pressure, tait_density, tait_hydrostatic_pressure
-from ._fluid import FLUID_SCHEMA, box_walls, fluid_params
+from ..base import Case, CaseDefinition, schema_with
+from ...config import Param
+from ...fluid import WeaklyCompressible
+from ...particles import FLUID, Particles
+from ...reference.hydrostatic import linear_hydrostatic_pressure, tait_density, tait_hydrostatic_pressure
+from . import acceptance as validation
+from ..water import FLUID_SCHEMA, box_walls, fluid_params
 
 METRIC_WINDOW = 0.5  # s: pressure errors are averaged over the last 0.5 s (the floor pressure rings)
 
 
 class TankCase(CaseDefinition):
     name = "tank"
+    acceptance = validation.CRITERIA
+    reference_settings = validation.REFERENCE_SETTINGS
+    quick_settings = validation.QUICK_SETTINGS
     description = "still water in a 1 m x 1 m open tank, pressure against hydrostatics (paper 4.2)"
     schema = schema_with(
         {
@@ -135,7 +138,7 @@ class TankCase(CaseDefinition):
         d["max_speed"].append(float(np.sqrt(speed2.max())))
 
     def finish(self, sim) -> dict[str, Any]:
-        from ..io.atomic import atomic_write_text
+        from ...io.atomic import atomic_write_text
         d = {k: np.asarray(v) for k, v in sim.probe_data.items()}
         if not len(d["t"]) or d["t"][-1] < sim.t - 1e-12:
             self.probe(sim)
@@ -157,10 +160,6 @@ class TankCase(CaseDefinition):
             "free_surface_drop": float(np.mean(self.x_initial[self.top, 1] - x[self.top, 1])),
             "metric_window_s": METRIC_WINDOW,
         }
-
-    def plots(self, run_dir: Path) -> list[Path]:
-        from ..plots import tank_figures
-        return tank_figures(run_dir)
 
 
 CASE = TankCase()

@@ -1,20 +1,21 @@
 """Case: a declarative description of a run (particles, scheme, time, outputs, reference).
 
-A built-in case is a :class:`CaseDefinition` subclass in :mod:`sphlab.cases`: a table of
-parameters with defaults (:mod:`sphlab.config`), a builder that turns resolved parameters into a
-:class:`Case`, and the case's metrics, probes and plots. Post-processing reads the run folder.
+A built-in case is a :class:`CaseDefinition` subclass in its own folder of :mod:`sphlab.cases`: a
+table of parameters with defaults (:mod:`sphlab.config`), a builder that turns resolved
+parameters into a :class:`Case`, and the case's probes and metrics. Its figures and acceptance
+limits lie beside it in the same folder; post-processing reads the run folder.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
-from .config import CaseError, Param, read_toml, resolve
-from .particles import Particles
+from .._version import __version__
+from ..config import Param, resolve, to_toml
+from ..particles import Particles
 
 COMMON_SCHEMA: dict[str, Param] = {
     "time.t_end": Param(1.0, "Simulated time at which the run stops.", low=0.0, low_open=True, unit="s"),
@@ -61,10 +62,27 @@ class Case:
     info: dict[str, Any] = field(default_factory=dict)  # derived numbers (dx, h, c0...) for the summary
 
     def to_toml(self) -> str:
-        from .config import to_toml
-        from . import __version__
         return to_toml({"case": self.name, **self.params},
                        header=f"# sphlab {__version__}: the fully resolved case; `sphlab run case.toml` repeats the run")
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """One acceptance limit of a case (its folder's ``acceptance.py``): ``metric`` of the run's
+    summary must stay below ``limit``."""
+
+    metric: str
+    limit: Callable[[dict, dict], float]  # (params, summary) -> tolerance in the metric's unit
+    limit_text: str  # the tolerance as a formula, e.g. "0.5 dx"
+    reference: str  # what the metric compares with
+    unit: str = ""
+    applies: Callable[[dict], bool] = lambda params: True
+
+
+
+def constant(value: float) -> Callable[[dict, dict], float]:
+    """A limit that does not depend on the run."""
+    return lambda params, summary: value
 
 
 class CaseDefinition:
@@ -74,6 +92,11 @@ class CaseDefinition:
     description: str = ""
     schema: dict[str, Param] = {}
     presets: dict[str, dict[str, Any]] | None = None
+    # validation (the case folder's acceptance.py): the limits of its metrics, the settings it is
+    # validated at (on top of its defaults), and what `sphlab validate --quick` changes
+    acceptance: list[Criterion] = []
+    reference_settings: dict[str, Any] = {}
+    quick_settings: dict[str, Any] = {}
 
     def resolve(self, values: dict[str, Any]) -> dict[str, Any]:
         params = resolve(self.schema, values, self.presets)
@@ -99,51 +122,6 @@ class CaseDefinition:
         """Write probe files; return the case's metrics for summary.json."""
         return {}
 
-    def plots(self, run_dir: Path) -> list[Path]:
-        """Draw the case's figures from the run folder."""
-        return []
-
     def stop_reason(self, sim) -> str | None:
         """A reason to stop early (e.g. steady state), or None."""
         return None
-
-
-def builtin_cases() -> dict[str, CaseDefinition]:
-    from .cases import CASES
-    return CASES
-
-
-def load_case(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> Case:
-    """Build a case from a built-in name or a TOML file, with dotted-key ``overrides``.
-
-    >>> case = load_case("plate", overrides={"geometry.np": 30})
-    """
-    cases = builtin_cases()
-    values: dict[str, Any] = {}
-    text = str(name_or_path)
-    if text in cases:
-        definition = cases[text]
-    elif text.endswith(".toml") or Path(text).is_file():
-        values = read_toml(Path(text))
-        name = values.pop("case", None)
-        if name is None:
-            raise CaseError(f'case file {text} has no top-level key "case"; expected one of {", ".join(cases)}')
-        if not isinstance(name, str) or name not in cases:
-            shown = f'"{name}"' if isinstance(name, str) else repr(name)
-            raise CaseError(f'case = {shown} in {text} is not a built-in case; expected one of {", ".join(cases)}')
-        definition = cases[name]
-    else:
-        raise CaseError(f"unknown case {text!r}; expected one of {', '.join(cases)} or a .toml file")
-    values.update(overrides or {})
-    values.pop("case", None)
-    params = definition.resolve(values)
-    try:
-        # extreme values may overflow while the particles are laid out; the run checks the
-        # initial state (finite, inside the domain) before any work, so no warning is needed here
-        with np.errstate(all="ignore"):
-            return definition.build(params)
-    except CaseError:
-        raise
-    except (MemoryError, OverflowError, ValueError) as exc:  # e.g. 1e300 particles asked for
-        raise CaseError(f"the {definition.name} case cannot be built from these values "
-                        f"({exc.__class__.__name__}: {exc}); check the geometry values") from None

@@ -1,0 +1,103 @@
+"""Figures of a dam-break run: pressure and speed at t = 0.1, 0.2 and 0.3 s; the surge front Z(T)
+and the residual height H(tau) over Martin & Moyce's (1952) points; the animation's settings."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ...io.run_folder import load_run, read_probe, snapshot_times
+from ...io.snapshots import read_snapshot
+from ...particles import FLUID
+from ...post.presentation import Presentation
+from ...reference import martin_moyce
+
+CAPTIONS = {
+    "fields.png": "Particles coloured by pressure (left) and speed (right) at t = 0.1, 0.2 and 0.3 s; wall "
+                  "particles in grey.",
+    "front_height.png": "Left: surge front Z = x/a against T = n t √(g/a). Right: residual column height "
+                        "H = η/(n² a) at the left wall against τ = t √(g/a). Circles: Martin & Moyce (1952).",
+}
+
+
+def figures(run_dir: Path) -> list[Path]:
+    """Pressure and speed at t = 0.1, 0.2, 0.3 s; front Z(T) and height H(tau) against Martin & Moyce."""
+    from ...post.plotting import frame_limits, plt, save_png, scatter_particles, spacing  # matplotlib: only when figures are drawn
+
+    run_dir = Path(run_dir)
+    params, summary = load_run(run_dir)
+    info = summary.get("info", {})
+    snaps, times = snapshot_times(run_dir)
+    out = []
+    wanted = [t for t in (0.1, 0.2, 0.3) if len(times) and t <= times[-1] + 1e-9] or [float(times[-1])]
+    fig, axes = plt.subplots(len(wanted), 2, figsize=(15, 2.7 * len(wanted) + 0.6), squeeze=False,
+                             layout="constrained")
+    for row, tw in enumerate(wanted):
+        k = int(np.argmin(np.abs(times - tw)))
+        t, _, fields = read_snapshot(snaps[k])
+        fluid = fields["kind"] == FLUID
+        dx = spacing(summary, fields["x"][fluid])
+        xlim, ylim = frame_limits(params, "dambreak", fields["x"], dx)
+        pmax = float(np.percentile(fields["p"][fluid], 99)) or 1.0
+        for col, (name, label, cmap, lim) in enumerate(
+                [("p", "p (Pa)", "viridis", (0.0, pmax)), ("speed", "|v| (m/s)", "plasma", (None, None))]):
+            ax = axes[row, col]
+            ax.set_xlim(*xlim)
+            ax.set_ylim(*ylim)
+            scatter_particles(ax, fields, name, label, cmap=cmap, vmin=lim[0], vmax=lim[1], dx=dx)
+            ax.set_title(f"{'pressure' if name == 'p' else 'speed'}, t = {t:.3g} s")
+    out.append(save_png(fig, run_dir / "plots" / "fields.png"))
+
+    a = info.get("column_width", params["geometry.column_width"])
+    n2 = info.get("n2", params["geometry.column_height"] / params["geometry.column_width"])
+    n2_data = 1 if n2 < 1.5 else 2
+    g = params["physics.gravity"]
+    if not ((run_dir / "probes" / "front.csv").is_file() and (run_dir / "probes" / "height.csv").is_file()):
+        return out  # no probes (a run that stopped early): no front and height figure
+    front = read_probe(run_dir / "probes" / "front.csv")
+    height = read_probe(run_dir / "probes" / "height.csv")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), layout="constrained")
+    T_data, Z_data = martin_moyce.surge_front(n2_data)
+    axes[0].plot(T_data, Z_data, "ko", mfc="none", label=f"Martin & Moyce (1952), n² = {n2_data}")
+    axes[0].plot(martin_moyce.front_time(front["t"], width=a, n2=n2, g=g), front["x"] / a, "C0-", label="sphlab")
+    rmse = summary.get("metrics", {}).get("front_rmse_vs_martin_moyce_T2.5")
+    title = "surge front" + (f" (RMS ΔZ for T ≤ 2.5: {rmse:.3f})" if isinstance(rmse, float) else "")
+    axes[0].set_xlabel("T = n t √(g/a)")
+    axes[0].set_ylabel("Z = x / a")
+    axes[0].set_title(title)
+    axes[0].legend()
+    tau_data, H_data = martin_moyce.residual_height(n2_data)
+    axes[1].plot(tau_data, H_data, "ko", mfc="none", label=f"Martin & Moyce (1952), n² = {n2_data}")
+    axes[1].plot(martin_moyce.height_time(height["t"], width=a, g=g), height["h"] / (n2 * a), "C1-",
+                 label="sphlab")
+    axes[1].set_xlabel("τ = t √(g/a)")
+    axes[1].set_ylabel("H = η / (n² a)")
+    axes[1].set_title("residual column height at the left wall")
+    axes[1].legend()
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"dam break, a = {a:.4g} m, n² = {n2:.3g}, {params['physics.kernel']}, preset {params.get('preset')}")
+    out.append(save_png(fig, run_dir / "plots" / "front_height.png"))
+    return out
+
+
+def tank_frame(params: dict, dx: float):
+    """The axes of the dam break's pictures: the whole tank, up to 1.6 column heights."""
+    pad = dx
+    top = 1.6 * params.get("geometry.column_height", 0.0)
+    return (-pad - 3 * dx, params["geometry.tank_length"] + pad + 3 * dx), (-pad - 3 * dx, top)
+
+
+def speed_scale(params: dict, info: dict, field: str) -> tuple[float, float] | None:
+    """The animation's colour scale for the speed, known before the run: 0 to sqrt(2 g H), the
+    speed of a free fall from the column height H (the flow stays below it)."""
+    height = info.get("column_height", params.get("geometry.column_height"))
+    if field != "speed" or not height:
+        return None
+    return 0.0, float(math.sqrt(2.0 * params["physics.gravity"] * height))
+
+
+PRESENTATION = Presentation(figures=figures, default_field="speed", marker="o", animated=True, captions=CAPTIONS,
+                            frame_limits=tank_frame, animation_limits=speed_scale)

@@ -1,0 +1,9 @@
+"""Heat diffusion in a flat plate: the paper's section 4.1.
+
+``case.py``: parameters, set-up, probes and metrics; ``figures.py``: the figures of a run;
+``acceptance.py``: the validation settings and limits.
+"""
+
+from .case import CASE
+
+__all__ = ["CASE"]

@@ -1,0 +1,188 @@
+"""The animation of a run: ``plots/animation.mp4`` when imageio-ffmpeg is installed
+(``pip install sphlab[video]``), else ``plots/animation.gif``.
+
+:class:`FrameRecorder` draws the frames one at a time, during the run (on the output thread, as
+the snapshots are written) or from the snapshot files afterwards (:func:`animate`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..config import CaseError
+from ..io.atomic import atomic_path
+from ..io.run_folder import ANIMATION_NAME, load_run, snapshot_times
+from ..io.snapshots import read_snapshot
+from ..particles import FLUID
+from .plotting import colour_limits, default_field, field_label, field_values, frame_limits, scatter_particles, spacing
+from .presentation import presentation
+
+ANIMATION_FRAMES = 30  # frames of the animation a run writes
+
+
+def _ffmpeg_exe() -> str | None:
+    """The ffmpeg binary of imageio-ffmpeg (``pip install sphlab[video]``), or None."""
+    try:
+        import imageio_ffmpeg
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except Exception:  # not installed, or no binary for this platform
+        return None
+
+
+def _write_gif(path: Path, frames: list[np.ndarray], fps: int) -> None:
+    """Frames (RGB arrays) as a looping GIF, one palette for all (the first frame's, which holds
+    the colour bar: every colour of the field is in it)."""
+    from PIL import Image
+    first = Image.fromarray(frames[0]).quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    images = [first] + [Image.fromarray(f).quantize(palette=first, dither=Image.Dither.NONE) for f in frames[1:]]
+    with atomic_path(path) as tmp:
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+
+
+def _write_mp4(path: Path, frames: list[np.ndarray], fps: int, exe: str) -> None:
+    """Frames (RGB arrays) as an H.264 MP4 through the ffmpeg binary of imageio-ffmpeg."""
+    import subprocess
+    height, width = frames[0].shape[:2]
+    pad_w, pad_h = width + width % 2, height + height % 2  # yuv420p needs even sizes
+    with atomic_path(path) as tmp:
+        cmd = [exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}",
+               "-r", str(fps), "-i", "-", "-vf", f"pad={pad_w}:{pad_h}", "-c:v", "libx264", "-pix_fmt", "yuv420p",
+               "-b:v", "1800k", "-f", "mp4", str(tmp)]
+        proc = subprocess.run(cmd, input=b"".join(np.ascontiguousarray(f).tobytes() for f in frames),
+                              capture_output=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"ffmpeg failed: {proc.stderr.decode(errors='replace').strip()[:200]}")
+
+
+def frame_pick(n_snapshots: int, max_frames: int) -> np.ndarray:
+    """Indices of the snapshots an animation shows: at most ``max_frames``, evenly spaced, the
+    first and the last included."""
+    return np.unique(np.round(np.linspace(0, n_snapshots - 1, min(max_frames, n_snapshots))).astype(int))
+
+
+def animation_limits(params: dict, info: dict, field: str) -> tuple[float, float] | None:
+    """Colour limits of an animation known before the run (the case's own, see
+    :mod:`sphlab.post.presentation`), or None."""
+    own = presentation(params.get("case", "")).animation_limits
+    return None if own is None else own(params, info, field)
+
+
+class FrameRecorder:
+    """The frames of an animation, drawn one at a time as snapshots come (during a run, on the
+    output thread, or from the files afterwards), each at once turned into pixels.
+
+    The axes, walls and colour bar are drawn once, with the first frame; each frame then draws
+    only the particles and the title over that background (blitting), straight from the
+    arrays. Uses its own figure (no pyplot state), so it can draw on any one thread.
+    """
+
+    def __init__(self, params: dict, summary: dict, field: str, limits: tuple[float, float], dpi: int = 72,
+                 wanted: set[int] | None = None):
+        """``wanted``: the snapshot indices whose frames a run asks for (:meth:`add` is called
+        for those only)."""
+        self.wanted = wanted if wanted is not None else set()
+        self.params = params
+        self.summary = summary
+        self.case = params.get("case", "")
+        self.field = field
+        self.limits = limits
+        self.dpi = dpi
+        self.pixels: dict[int, np.ndarray] = {}  # snapshot index -> RGB frame
+        self._fig = None
+
+    def _setup(self, t: float, fields: dict) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        name = self.field
+        fluid0 = fields["kind"] == FLUID
+        dx = spacing(self.summary, fields["x"][fluid0])
+        xlim, ylim = frame_limits(self.params, self.case, fields["x"], dx)
+        aspect = (ylim[1] - ylim[0]) / max(xlim[1] - xlim[0], 1e-30)
+        width = 7.0
+        fig = Figure(figsize=(width, float(np.clip(width * aspect * 0.85 + 0.9, 2.4, 7.0))), dpi=self.dpi,
+                     layout="constrained")
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+        cmap = "inferno" if name == "T" else "plasma" if name == "speed" else "viridis"
+        self._sc = scatter_particles(ax, fields, name, field_label(name), cmap=cmap, vmin=self.limits[0],
+                            vmax=self.limits[1], dx=dx, marker=presentation(self.case).marker)
+        self._title = ax.set_title(self._title_text(t))
+        self._sc.set_animated(True)
+        self._title.set_animated(True)
+        fig.canvas.draw()  # the layout and the background, once
+        fig.set_layout_engine("none")
+        self._background = fig.canvas.copy_from_bbox(fig.bbox)
+        self._ax = ax
+        self._fig = fig
+
+    def _title_text(self, t: float) -> str:
+        return f"{self.case}: {field_label(self.field)}, t = {t:.3f} s"
+
+    def add(self, index: int, t: float, fields: dict) -> None:
+        """Draw the frame of snapshot ``index`` (time ``t``, its arrays ``fields``)."""
+        if self._fig is None:
+            self._setup(t, fields)
+        fl = fields["kind"] == FLUID
+        self._sc.set_offsets(fields["x"][fl])
+        self._sc.set_array(field_values(fields, self.field)[fl])
+        self._title.set_text(self._title_text(t))
+        canvas = self._fig.canvas
+        canvas.restore_region(self._background)
+        self._ax.draw_artist(self._sc)
+        self._ax.draw_artist(self._title)
+        self.pixels[index] = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    def write(self, run_dir: Path, indices, *, fps: int = 8, fmt: str | None = None) -> Path:
+        """Encode the frames of the snapshots ``indices`` (in order) as ``plots/animation.mp4``
+        (imageio-ffmpeg installed, and ``fmt`` not "gif") or ``plots/animation.gif``."""
+        pixels = [self.pixels[int(k)] for k in indices]
+        exe = None if fmt == "gif" else _ffmpeg_exe()
+        suffix = ".mp4" if exe else ".gif"
+        path = Path(run_dir) / "plots" / f"{ANIMATION_NAME}{suffix}"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if exe:
+            _write_mp4(path, pixels, fps, exe)
+        else:
+            _write_gif(path, pixels, fps)
+        other = path.with_suffix(".gif" if suffix == ".mp4" else ".mp4")
+        if other.exists():  # one animation per run folder: drop one of the other format
+            other.unlink()
+        return path
+
+
+def animate(run_dir: Path, field: str | None = None, *, max_frames: int = ANIMATION_FRAMES, fps: int = 8, dpi: int = 72,
+            fmt: str | None = None, recorded: FrameRecorder | None = None) -> Path:
+    """Animate the particles coloured by ``field`` over the run's snapshots (at most
+    ``max_frames`` of them, evenly spaced, first and last included; one colour scale for all:
+    the 1st to 99th percentile of the field over the frames).
+
+    Writes ``plots/animation.mp4`` (imageio-ffmpeg installed) or ``plots/animation.gif``;
+    ``fmt="gif"`` forces the GIF. Every frame shows the simulated time. Returns the path.
+
+    ``recorded``: frames a run drew while it ran (:class:`FrameRecorder`); used when it holds
+    every frame this call would draw, in the same field and size.
+    """
+    run_dir = Path(run_dir)
+    params, summary = load_run(run_dir)
+    case = params.get("case", "")
+    snaps, times = snapshot_times(run_dir)
+    if not snaps:
+        raise CaseError(f"{run_dir} has no snapshots")
+    pick = frame_pick(len(snaps), max_frames)
+    if (recorded is not None and recorded.dpi == dpi and (field is None or field == recorded.field)
+            and all(int(k) in recorded.pixels for k in pick)):
+        return recorded.write(run_dir, pick, fps=fps, fmt=fmt)
+    frames = [read_snapshot(snaps[k]) for k in pick]
+    first = frames[0][2]
+    name = field or default_field(case, first)
+    field_values(first, name)  # fails early, with the list of fields, on a wrong name
+    everything = np.concatenate([field_values(f, name)[f["kind"] == FLUID] for _, _, f in frames])
+    recorder = FrameRecorder(params, summary, name, colour_limits(everything, 1.0, 99.0), dpi=dpi)
+    for k, (t, _, f) in zip(pick, frames):
+        recorder.add(int(k), t, f)
+    return recorder.write(run_dir, pick, fps=fps, fmt=fmt)
+

@@ -1,0 +1,94 @@
+"""The outputs of a case's run beyond its own files, as hooks of the time loop
+(:class:`sphlab.io.background.OutputHooks`): beside the solver, a ParaView file per snapshot and
+the animation's frames; at the end, the ParaView series, the case's figures, the animation and
+the report. :func:`sphlab.run` gives these to every run; a bare
+:class:`~sphlab.simulation.Simulation` writes its snapshots, checkpoints, probes and summary
+only."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Callable
+
+from ..io.background import OutputHooks
+from .presentation import presentation
+
+
+class CaseOutputs(OutputHooks):
+    """ParaView files, figures, animation and report of one run of ``case`` into ``run_dir``
+    (each as the case's ``output.vtk`` and ``output.plots`` ask)."""
+
+    def __init__(self, case, run_dir: Path, snapshots: int):
+        """``snapshots``: the number of snapshots of the whole run (the animation's frames are
+        picked from them)."""
+        self.case = case
+        self.run_dir = Path(run_dir)
+        self.snapshots = snapshots
+        self.vtk = bool(case.params.get("output.vtk", False))
+        self.plots = bool(case.params.get("output.plots", False))
+        self.presentation = presentation(case.name, case.definition)
+        self.animated = self.plots and self.presentation.animated
+        self.wants_fields = self.animated
+        self.vtk_written: dict[str, tuple[float, str]] = {}
+        self.recorder = None  # the FrameRecorder of the animation, once made (on the output thread)
+        self.frames_failed: BaseException | None = None
+
+    # -- beside the solver (the output thread) ---------------------------------------------------
+    def on_start(self) -> None:
+        if not self.plots:
+            return
+        from . import plotting  # noqa: F401  (loads matplotlib, with the Agg backend)
+        if self.animated:
+            try:
+                self.recorder = self._frame_recorder()
+            except Exception as exc:  # no frames: the end of the run draws the animation from the files
+                self.frames_failed = exc
+
+    def _frame_recorder(self):
+        """The recorder of the animation's frames, drawn as the snapshots are written (cases with
+        an animation whose colour scale is known before the run), or None. It draws the
+        snapshots that the animation of the whole run shows."""
+        from .animation import ANIMATION_FRAMES, FrameRecorder, animation_limits, frame_pick
+        params = dict(self.case.params, case=self.case.name)
+        field = self.presentation.field_for(None)
+        limits = animation_limits(params, self.case.info, field)
+        if limits is None:
+            return None
+        wanted = {int(k) for k in frame_pick(self.snapshots, ANIMATION_FRAMES)}
+        return FrameRecorder(params, {"info": self.case.info}, field, limits, wanted=wanted)
+
+    def on_snapshot(self, path: Path, index: int, t: float, fields: dict | None) -> None:
+        if self.vtk:
+            from ..io.export import write_vtu
+            self.vtk_written[path.name] = write_vtu(self.run_dir, path)
+        recorder = self.recorder
+        if fields is not None and recorder is not None and self.frames_failed is None and index in recorder.wanted:
+            try:
+                recorder.add(index, t, fields)
+            except Exception as exc:  # a frame that cannot be drawn is drawn again from the files
+                self.frames_failed = exc
+
+    # -- at the end (the run's thread) -----------------------------------------------------------
+    def after_run(self, run_dir: Path, wait: Callable[[], None], writing: Callable, log: Callable[[str], None]) -> None:
+        run_dir = Path(run_dir)
+        if self.vtk:
+            from ..io.export import export_vtk
+            with writing(run_dir / "export"):
+                wait()
+                export_vtk(run_dir, self.vtk_written)
+        if self.plots and self.presentation.figures is not None:
+            with writing(run_dir / "plots"), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self.presentation.figures(run_dir)
+        from .report import _strict, after_run  # the animation (cases that move) and report.html
+        recorded = None
+        wait()
+        if self.frames_failed is not None:
+            if _strict():  # the test suite: a failure of the live frames is a bug to see
+                raise self.frames_failed
+            log(f"warning: the animation's frames were not drawn during the run "
+                f"({self.frames_failed.__class__.__name__}: {self.frames_failed}); drawing them from the snapshots")
+        else:
+            recorded = self.recorder
+        after_run(run_dir, figures=self.plots, log=log, recorded=recorded)

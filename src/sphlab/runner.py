@@ -1,0 +1,48 @@
+"""Running a case: the time loop (:class:`~sphlab.simulation.Simulation`) with the outputs of
+the layer above it (:class:`~sphlab.post.outputs.CaseOutputs`: ParaView files, figures,
+animation, report). What ``sphlab run`` and ``sphlab resume`` do, and :func:`sphlab.run`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .cases import Case, load_case
+from .post.outputs import CaseOutputs
+from .simulation import Result, Simulation, default_run_dir, snapshot_count
+
+
+def case_outputs(case: Case, run_dir: Path) -> CaseOutputs:
+    """The outputs of a run of ``case`` into ``run_dir`` beyond its own files."""
+    return CaseOutputs(case, run_dir, snapshot_count(case.output_every, case.t_end))
+
+
+def simulation(case: Case, out: str | Path | None = None, *, progress: bool = False, log=None) -> Simulation:
+    """The simulation of ``case`` into ``out`` (default ``runs/<case>-<timestamp>``) with its outputs."""
+    run_dir = Path(out) if out is not None else default_run_dir(case.name)
+    return Simulation(case, run_dir, progress=progress, log=log, outputs=case_outputs(case, run_dir))
+
+
+def run(case: Case, out: str | Path | None = None, *, progress: bool = False, log=None) -> Result:
+    """Run a case into the folder ``out`` (default ``runs/<case>-<timestamp>``): snapshots,
+    probes, summary, and the outputs its ``output.*`` keys ask for."""
+    return simulation(case, out, progress=progress, log=log).run()
+
+
+def resume(run_dir: str | Path, *, progress: bool = False, log=None) -> Result:
+    """Continue the run in ``run_dir`` from its newest checkpoint to the end; the summary is the
+    one an uninterrupted run writes (its wall times add up the sessions).
+
+    A run that already finished (summary status "ok") is not run again: its result is returned.
+    """
+    run_dir = Path(run_dir)
+    summary_path = run_dir / "summary.json"
+    if summary_path.is_file():
+        try:
+            summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            summary = {}
+        if isinstance(summary, dict) and summary.get("status") == "ok":
+            return Result(run_dir, summary, load_case(run_dir / "case.toml"))
+    return Simulation.from_run_dir(run_dir, progress=progress, log=log,
+                                   outputs=lambda case: case_outputs(case, run_dir)).run()
