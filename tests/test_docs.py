@@ -85,3 +85,31 @@ def test_settings_tables_match_the_schema(case, capsys):
         for key, value in zip(keys, values):
             assert key in defaults, f"docs/{CASE_PAGES[case]}: {key} is not a key of the {case} case"
             assert value == defaults[key], f"docs/{CASE_PAGES[case]}: {key} = {value!r}, the case: {defaults[key]!r}"
+
+
+def test_the_own_case_example_runs_with_its_figures(tmp_path):
+    """The example of docs/custom_cases.md (a case defined in a script, with its own figures)
+    runs as printed, shortened to 0.02 s of simulated time: its run folder holds the summary, the
+    figures of its ``presentation`` (a field picture at the last snapshot and the animation) and a
+    report that shows them. It fails when the example no longer matches the package (a moved
+    module, a renamed hook)."""
+    import subprocess
+    import sys
+
+    text = (DOCS / "custom_cases.md").read_text(encoding="utf-8")
+    (code,) = [block for block in re.findall(r"```python\n(.*?)```", text, re.S) if "class DropCase" in block]
+    assert '{"physics.c0": 20.0}' in code and '"runs/drop"' in code
+    code = code.replace('{"physics.c0": 20.0}', '{"physics.c0": 20.0, "time.t_end": 0.02, "output.every": 0.01}')
+    code = code.replace('"runs/drop"', repr(str(tmp_path / "drop")))
+    code = code.replace('field_figure(run_dir, "p", 0.2)', 'field_figure(run_dir, "p", 0.01)')
+    script = tmp_path / "drop.py"
+    script.write_text(code, encoding="utf-8")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split()[0] == "ok"
+    run_dir = tmp_path / "drop"
+    plots = {p.name for p in (run_dir / "plots").iterdir()}
+    assert {"field_speed_t0.0200.png", "field_p_t0.0100.png"} <= plots, plots
+    assert any(name.startswith("animation.") for name in plots), plots
+    report = (run_dir / "report.html").read_text(encoding="utf-8")
+    assert report.count("<img") >= 2
