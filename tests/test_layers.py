@@ -1,0 +1,77 @@
+"""The package's layers: no import cycles, and nothing below the time loop reaches up.
+
+From the bottom: kernels, neighbours, physics and the compiled schemes; the cases' set-up
+(``cases/<name>/case.py``) and the references; the run-folder files (``io``); the time loop
+(``simulation``); post-processing (``post``, and each case's ``figures.py``); the runner, the
+applications (validate, study, reproduce) and the command line on top. Imports are read from the
+source (every ``import`` statement, also those inside functions), so a lazy import that closes a
+cycle is caught as well.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "src" / "sphlab"
+ABOVE_THE_LOOP = ("sphlab.post", "sphlab.runner", "sphlab.validate", "sphlab.study", "sphlab.reproduce", "sphlab.cli")
+
+
+def module_name(path: Path) -> str:
+    parts = ("sphlab",) + path.relative_to(PACKAGE).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports() -> dict[str, set[str]]:
+    """Module -> the sphlab modules it imports (``from . import x`` counts x where x is a module)."""
+    modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    target = node.module or ""
+                for alias in node.names:
+                    sub = f"{target}.{alias.name}"
+                    found.add(sub if sub in modules else target)
+            elif isinstance(node, ast.Import):
+                found.update(alias.name for alias in node.names)
+        graph[name] = {m for m in found if m in modules and m != name}
+    return graph
+
+
+def test_no_import_cycles():
+    graph = imports()
+    assert len(graph) > 40  # the walk found the package
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+
+    def visit(module: str, path: list[str]) -> None:
+        state[module] = 1
+        for target in sorted(graph[module]):
+            if state.get(target) == 1:
+                cycle = path[path.index(target):] + [target] if target in path else [module, target]
+                raise AssertionError("import cycle: " + " -> ".join(cycle))
+            if target not in state:
+                visit(target, path + [target])
+        state[module] = 2
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module, [module])
+
+
+def test_nothing_below_the_time_loop_imports_post_processing():
+    """The time loop, the schemes, the cases' set-up and the file formats never import figures,
+    reports, validation or the command line (only the cases' ``figures`` modules belong to the
+    post-processing layer)."""
+    graph = imports()
+    upper = lambda m: any(m == top or m.startswith(top + ".") for top in ABOVE_THE_LOOP)  # noqa: E731
+    lower = [m for m in graph if not upper(m) and not m.endswith(".figures") and m != "sphlab"]
+    assert "sphlab.simulation" in lower and "sphlab.cases.dambreak.case" in lower
+    reaching_up = {m: sorted(t for t in graph[m] if upper(t) or t.endswith(".figures")) for m in lower}
+    assert {m: t for m, t in reaching_up.items() if t} == {}
