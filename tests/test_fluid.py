@@ -1,4 +1,4 @@
-"""Tests of the weakly compressible scheme (sphlab.fluid) and of its pair functions (sphlab.physics).
+"""Tests of the weakly compressible scheme (sphlab.schemes.fluid) and of its pair functions (sphlab.physics).
 
 Each tolerance is stated and justified next to its assertion. The rates are computed by
 WeaklyCompressible.evaluate (the sort by cell with the equation of state, the wall and fluid sums,
@@ -16,7 +16,7 @@ import pytest
 
 import sphlab
 from sphlab.boundaries import WALL_ADAMI, reflect_off_planes
-from sphlab.fluid import DENSITY_DIFFUSION, FluidParams, WeaklyCompressible
+from sphlab.schemes.fluid import DENSITY_DIFFUSION, FluidParams, WeaklyCompressible
 from sphlab.integrators import INTEGRATORS, stable_step
 from sphlab.kernels import KERNELS, get_kernel
 from sphlab.neighbours import neighbour_lists

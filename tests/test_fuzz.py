@@ -26,8 +26,8 @@ from hypothesis import strategies as st  # noqa: E402
 
 from sphlab.cases import builtin_cases  # noqa: E402
 from sphlab.cli import main  # noqa: E402
-from sphlab.fluid import WeaklyCompressible  # noqa: E402
-from sphlab.schemes import HeatConduction  # noqa: E402
+from sphlab.schemes.fluid import WeaklyCompressible  # noqa: E402
+from sphlab.schemes.heat import HeatConduction  # noqa: E402
 
 CASES = builtin_cases()
 KNOWN_KEYS = sorted({key for d in CASES.values() for key in d.schema} | {"case", "preset"})

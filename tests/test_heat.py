@@ -11,7 +11,7 @@ from sphlab.io import list_snapshots, read_particles
 from sphlab.kernels import get_kernel
 from sphlab.particles import FLUID, Particles
 from sphlab.reference.heat import plate_transient
-from sphlab.schemes import HeatConduction, conduction_rates
+from sphlab.schemes.heat import HeatConduction, conduction_rates
 
 
 def lattice_block(n: int, dx: float, origin: float = 0.37) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Time integration of the fluid: explicit (forward) Euler, symplectic Euler and the symplectic
 position-Verlet scheme, and the CFL time step.
 
-The rate evaluation lives in :mod:`sphlab.fluid`; :func:`sphlab.fluid.advance_fluid` composes one
+The rate evaluation lives in :mod:`sphlab.schemes.fluid`; :func:`sphlab.schemes.fluid.advance_fluid` composes one
 step from the updates below:
 
 * ``"euler"`` (the paper's): x += dt v^n, v += dt a^n, rho += dt drho^n;

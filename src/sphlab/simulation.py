@@ -39,7 +39,7 @@ import sys
 import threading
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -147,44 +147,6 @@ def _signal_name(signum: int) -> str:
         return signal.Signals(signum).name
     except ValueError:
         return f"signal {signum}"
-
-
-def _scheme_state(scheme) -> dict[str, Any]:
-    """The scheme's run-time scalars (smallest step so far, steady flag...): what a resume needs
-    beyond the particles. A scheme may define ``checkpoint_state()`` to say it itself."""
-    if hasattr(scheme, "checkpoint_state"):
-        return dict(scheme.checkpoint_state())
-    config = {f.name for f in fields(scheme)} if is_dataclass(scheme) else set()
-    out = {}
-    for key, value in vars(scheme).items():
-        if key in config or key.startswith("__"):
-            continue
-        if isinstance(value, np.generic):
-            value = value.item()
-        if value is None or isinstance(value, (bool, int, float, str)):
-            out[key] = value
-    return out
-
-
-def _scheme_arrays(scheme) -> dict[str, np.ndarray]:
-    """Copies of the scheme's arrays beyond the particles that the next step needs (the latest
-    rates of a scheme whose predictor reuses them), by name; none for most schemes."""
-    if not hasattr(scheme, "state_arrays"):
-        return {}
-    return {k: np.array(v, copy=True) for k, v in scheme.state_arrays().items()}
-
-
-def _restore_scheme_arrays(scheme, arrays: dict[str, np.ndarray]) -> None:
-    if arrays and hasattr(scheme, "restore_arrays"):
-        scheme.restore_arrays(arrays)
-
-
-def _restore_scheme_state(scheme, state: dict[str, Any]) -> None:
-    if hasattr(scheme, "restore_state"):
-        scheme.restore_state(state)
-        return
-    for key, value in state.items():
-        setattr(scheme, key, value)
 
 
 class Simulation:
@@ -416,11 +378,15 @@ class Simulation:
             "next_checkpoint": self.next_checkpoint, "checkpoint_index": self.checkpoint_index,
             "anchor_t": self.anchor_t, "anchor_steps": self.anchor_steps,
             "probe_data": self.probe_data, "warnings": self.warnings,
-            "scheme": _scheme_state(self.scheme), "scheme_arrays": _scheme_arrays(self.scheme),
+            "scheme": self.scheme.checkpoint_state(), "scheme_arrays": self._scheme_arrays(),
             "compile_s": self.compile_s,
             "wall_s": self._wall_before + (time.perf_counter() - self._wall0),
             "stepping_s": self._stepping_before + (time.perf_counter() - self._stepping_wall0),
         }
+
+    def _scheme_arrays(self) -> dict[str, np.ndarray]:
+        """Copies of the scheme's arrays beyond the particles that the next step needs."""
+        return {k: np.array(v, copy=True) for k, v in self.scheme.state_arrays().items()}
 
     def write_checkpoint(self) -> Path:
         """Write a restart file of the current state (between two compiled calls), once every
@@ -462,7 +428,7 @@ class Simulation:
         outside = fluid & np.any((p.x < lower) | (p.x > upper), axis=1)
         if np.any(outside):
             self._diverged("particles left the domain", np.flatnonzero(outside))
-        band = getattr(self.scheme, "density_band", None)
+        band = self.scheme.density_band
         if band is not None:
             lo, hi = band
             off = fluid & ((p.rho < lo) | (p.rho > hi))
@@ -479,7 +445,7 @@ class Simulation:
                 x, note = before["x"][i], " (last finite position)"
             shown.append(f"id {p.id[i]} at ({x[0]:.4g}, {x[1]:.4g}) m{note}")
         more = f" and {len(where) - 3} more" if len(where) > 3 else ""
-        hint = self.scheme.divergence_hint() if hasattr(self.scheme, "divergence_hint") else ""
+        hint = self.scheme.divergence_hint()
         return (f"run diverged at step {self.steps}, t = {self.t:.6g} s: {what} "
                 f"({', '.join(shown)}{more}). {hint}").strip()
 
@@ -490,16 +456,16 @@ class Simulation:
         """A copy of the state before a compiled call (to replay it, or to keep it)."""
         return {"arrays": {k: v.copy() for k, v in self.particles.arrays().items()},
                 "t": self.t, "steps": self.steps, "anchor_t": self.anchor_t,
-                "anchor_steps": self.anchor_steps, "scheme": _scheme_state(self.scheme),
-                "scheme_arrays": _scheme_arrays(self.scheme)}
+                "anchor_steps": self.anchor_steps, "scheme": self.scheme.checkpoint_state(),
+                "scheme_arrays": self._scheme_arrays()}
 
     def _restore(self, saved: dict[str, Any]) -> None:
         for name, arr in saved["arrays"].items():
             getattr(self.particles, name)[...] = arr
         self.t, self.steps = saved["t"], saved["steps"]
         self.anchor_t, self.anchor_steps = saved["anchor_t"], saved["anchor_steps"]
-        _restore_scheme_state(self.scheme, saved["scheme"])
-        _restore_scheme_arrays(self.scheme, saved["scheme_arrays"])
+        self.scheme.restore_state(saved["scheme"])
+        self.scheme.restore_arrays(saved["scheme_arrays"])
 
     def _locate_divergence(self, before: dict, exc: Diverged, t_stop: float) -> tuple[Diverged, dict]:
         """Replay the failing call one step at a time from ``before`` (the steps are the same
@@ -809,8 +775,8 @@ class Simulation:
                 setattr(self.particles, name, np.array(arr, dtype=current.dtype))
         self.scheme.prepare(self.particles)  # cell lists, neighbour lists, work arrays
         self._setup_dt()
-        _restore_scheme_state(self.scheme, state["scheme"])
-        _restore_scheme_arrays(self.scheme, state.get("scheme_arrays", {}))
+        self.scheme.restore_state(state["scheme"])
+        self.scheme.restore_arrays(state.get("scheme_arrays", {}))
         for key in ("t", "steps", "snapshot_index", "n_out", "next_output", "next_probe", "next_checkpoint",
                     "checkpoint_index", "anchor_t", "anchor_steps", "probe_data", "compile_s"):
             setattr(self, key, state[key])

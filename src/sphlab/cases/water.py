@@ -9,7 +9,7 @@ import numpy as np
 
 from ..boundaries import WALL_MODELS, wall_layers, wall_line
 from ..config import CaseError, Param
-from ..fluid import DENSITY_DIFFUSION, INTEGRATORS, FluidParams
+from ..schemes.fluid import DENSITY_DIFFUSION, INTEGRATORS, FluidParams
 from ..kernels import get_kernel
 from ..particles import FLUID, VIRTUAL, WALL, Particles
 from ..physics.eos import tait_b, tait_c0

@@ -27,7 +27,7 @@ from ...config import CaseError, Param
 from ...kernels import get_kernel
 from ...particles import FLUID, VIRTUAL, Particles
 from ...reference.heat import plate_steady, plate_transient
-from ...schemes import HeatConduction
+from ...schemes.heat import HeatConduction
 
 SIDES = ("top", "bottom", "left", "right")
 

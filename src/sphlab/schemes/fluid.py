@@ -32,18 +32,19 @@ import numba
 import numpy as np
 from numba import literally
 
-from ._jit import ThreadChooser, call_with_literals, jit, prange, threads_for
-from .boundaries import WALL_ADAMI, adami_wall_pressure, lennard_jones_ab, reflect_off_planes
-from .integrators import INTEGRATORS, drift_kick, stable_step, symplectic_corrector  # noqa: F401
-from .kernels import Kernel, kernel_dwdr, kernel_w
-from .neighbours import REACH, CellGrid, block_row, cell_index
-from .particles import FLUID, VIRTUAL, WALL, Particles
-from .physics.continuity import continuity_ab, density_diffusion_ab
-from .physics.correction import invert_2x2
-from .physics.energy import energy_rate_ab, inv_r2_eta2
-from .physics.eos import tait_density, tait_pressure
-from .physics.momentum import pressure_ab
-from .physics.viscosity import monaghan_pi_ab, morris_viscosity_ab
+from .._jit import ThreadChooser, call_with_literals, jit, prange, threads_for
+from ..boundaries import WALL_ADAMI, adami_wall_pressure, lennard_jones_ab, reflect_off_planes
+from ..integrators import INTEGRATORS, drift_kick, stable_step, symplectic_corrector  # noqa: F401
+from ..kernels import Kernel, kernel_dwdr, kernel_w
+from ..neighbours import REACH, CellGrid, block_row, cell_index
+from ..particles import FLUID, VIRTUAL, WALL, Particles
+from ..physics.continuity import continuity_ab, density_diffusion_ab
+from ..physics.correction import invert_2x2
+from ..physics.energy import energy_rate_ab, inv_r2_eta2
+from ..physics.eos import tait_density, tait_pressure
+from ..physics.momentum import pressure_ab
+from ..physics.viscosity import monaghan_pi_ab, morris_viscosity_ab
+from .base import Scheme
 
 DENSITY_DIFFUSION = {"none": 0, "molteni_colagrossi": 1, "fourtakas": 2}
 
@@ -696,7 +697,7 @@ def terms_of(prm: "FluidParams", has_walls: bool) -> int:
 
 
 @dataclass
-class WeaklyCompressible:
+class WeaklyCompressible(Scheme):
     """Weakly compressible SPH scheme (paper Table 2)."""
 
     kernel: Kernel
@@ -735,9 +736,23 @@ class WeaklyCompressible:
         """Arrays beyond the particles that a resume needs (the latest rates), by name."""
         return {"acc": self.acc, "drho": self.drho, "de": self.de}
 
+    def checkpoint_state(self) -> dict:
+        """The run-time numbers a resume needs: whether the latest rates are there, the steps."""
+        return {"terms": self.terms, "rates_ready": self.rates_ready, "dt_min": self.dt_min, "dt_last": self.dt_last,
+                "n_steps_total": self.n_steps_total, "dt_fixed": self.dt_fixed}
+
+    def restore_state(self, state: dict) -> None:
+        self.terms = int(state["terms"])
+        self.rates_ready = bool(state["rates_ready"])
+        self.dt_min = float(state["dt_min"])
+        self.dt_last = None if state["dt_last"] is None else float(state["dt_last"])
+        self.n_steps_total = int(state["n_steps_total"])
+        self.dt_fixed = float(state["dt_fixed"])
+
     def restore_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        own = self.state_arrays()
         for name, arr in arrays.items():
-            getattr(self, name)[...] = arr
+            own[name][...] = arr
 
     def stable_dt(self) -> float:
         """Set-up estimate of the CFL limit (acoustic with v_expected, viscous, force from |g|)."""

@@ -1,12 +1,9 @@
-"""Schemes: compositions of physical terms, as in the paper's flowcharts.
+"""The heat-conduction scheme: static particles, the SPH Laplacian of the paper's eq. (12),
+Dirichlet walls held by virtual particles, explicit Euler.
 
-A scheme owns its compiled rate loops and advances the particle state by many time steps per call
-(no Python inside the time loop). Models are chosen once at set-up: the kernel is passed to the
-compiled loops as a compiled function, flags and constants as plain numbers.
-
-* :class:`HeatConduction`: static particles, the SPH Laplacian of the paper's eq. (12), Dirichlet
-  walls held by virtual particles, explicit Euler.
-* :class:`WeaklyCompressible` (in :mod:`sphlab.fluid`): continuity, momentum, energy and the Tait EOS.
+The scheme owns its compiled loops and advances the temperatures by many time steps per call (no
+Python inside the time loop). The kernel is passed to the compiled loops as a compiled function,
+flags and constants as plain numbers.
 """
 
 from __future__ import annotations
@@ -15,11 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._jit import jit, prange
-from .kernels import Kernel
-from .neighbours import neighbour_lists
-from .particles import FLUID, Particles
-from .physics.energy import conduction_weight
+from .._jit import jit, prange
+from ..kernels import Kernel
+from ..neighbours import neighbour_lists
+from ..particles import FLUID, Particles
+from ..physics.energy import conduction_weight
+from .base import Scheme
 
 
 @jit()
@@ -99,7 +97,7 @@ def advance_heat(T, rate, start, index, weight, ghost, image, offset, scale,
 
 
 @dataclass
-class HeatConduction:
+class HeatConduction(Scheme):
     """Heat conduction in static particles (paper section 4.1).
 
     Real particles (kind FLUID) come first in the particle arrays; virtual particles hold the
@@ -153,15 +151,22 @@ class HeatConduction:
     finished = False  # set when steady state is reached
     t_steady = None
     max_rate = float("inf")
+    dt = float("nan")  # set by set_dt
+
+    def checkpoint_state(self) -> dict:
+        return {"dt": self.dt, "max_rate": self.max_rate, "finished": self.finished, "t_steady": self.t_steady}
+
+    def restore_state(self, state: dict) -> None:
+        self.dt = float(state["dt"])
+        self.max_rate = float(state.get("max_rate", float("inf")))
+        self.finished = bool(state.get("finished", False))
+        self.t_steady = state.get("t_steady")
 
     def set_dt(self, dt: float | None) -> None:
         self.dt = self.stable_dt() if dt is None else dt
 
     def dt_used(self) -> float:
         return self.dt
-
-    def extra_fields(self, particles: Particles) -> dict:
-        return {}
 
     def divergence_hint(self) -> str:
         return f"Likely cause: time.dt above the stability limit {self.stable_dt():.3g} s; use time.dt = \"auto\"."
