@@ -207,7 +207,7 @@ TINY_PLATE = ["plate", "--set", "geometry.np=10", "--set", "time.t_end=0.01", "-
 
 
 def test_disk_full_mid_run_keeps_what_was_written(tmp_path, capsys, monkeypatch):
-    import sphlab.simulation as simulation
+    import sphlab.simulation.loop as simulation  # the time loop's module, where it writes snapshots
     calls = []
     real = simulation.write_snapshot
 
@@ -248,7 +248,7 @@ def test_unwritable_output_folder_is_an_error_before_work(tmp_path, capsys):
 def test_checkpoints_leave_the_solution_alone_and_fixed_steps_resume_exactly(tmp_path, capsys, monkeypatch):
     """The plate (fixed time step): checkpoints every call and calls of one step give the bits of
     one long call, and an interrupt (at a step between events) resumes to the same bits."""
-    import sphlab.simulation as simulation
+    import sphlab.simulation.loop as simulation  # the time loop's module (its call size)
     plain = tmp_path / "plain"
     assert run_cli(["run", *TINY_PLATE, "-o", plain], capsys)[0] == 0
     monkeypatch.setattr(simulation, "CHUNK_WALL_S", 1e-9)  # every call: one step
@@ -262,8 +262,8 @@ def test_checkpoints_leave_the_solution_alone_and_fixed_steps_resume_exactly(tmp
 
     def interrupt_at_step_333(self):
         real(self)
-        if self.steps >= 333 and self._signal is None:
-            self._signal = signal.SIGINT
+        if self.steps >= 333 and self._signals.pending is None:
+            self._signals.pending = signal.SIGINT
 
     monkeypatch.setattr(simulation.Simulation, "_maybe_checkpoint", interrupt_at_step_333)
     code, _, err = run_cli(["run", *TINY_PLATE, "--set", "output.checkpoint_every=0", "-o", stopped], capsys)
@@ -290,8 +290,8 @@ def test_resume_refuses_what_it_cannot_continue(tmp_path, capsys, monkeypatch):
 
     def interrupt(self):
         real(self)
-        if self.steps >= 100 and self._signal is None:
-            self._signal = signal.SIGTERM
+        if self.steps >= 100 and self._signals.pending is None:
+            self._signals.pending = signal.SIGTERM
 
     monkeypatch.setattr(simulation.Simulation, "_maybe_checkpoint", interrupt)
     assert run_cli(["run", *TINY_PLATE, "-o", stopped], capsys)[0] == 143

@@ -10,10 +10,12 @@ libraries that choose a format from the suffix (h5py, matplotlib, meshio) still 
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
 import secrets
+import shutil
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
@@ -139,3 +141,24 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
     """Write ``obj`` as JSON (indent=2, NaN/inf as null, trailing newline) atomically."""
     text = json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n"
     return atomic_write_text(path, text)
+
+
+def ensure_space(folder: Path, nbytes: int) -> None:
+    """Raise OSError(ENOSPC) if ``nbytes`` cannot be written in ``folder``: a full disk must
+    stop the run before the HDF5 library starts a file it cannot finish (it reports that
+    badly, and may crash on exit)."""
+    need = int(nbytes)
+    if hasattr(os, "posix_fallocate"):
+        tmp = folder / f".space-check.{secrets.token_hex(4)}.tmp"  # matches TEMP_GLOB
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        try:
+            os.posix_fallocate(fd, 0, need)
+            return
+        except OSError as exc:
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                raise
+        finally:
+            os.close(fd)
+            os.unlink(tmp)
+    if shutil.disk_usage(folder).free < need:  # no fallocate here (or not on this file system)
+        raise OSError(errno.ENOSPC, "No space left on device")

@@ -1,20 +1,78 @@
-"""Reading a run folder: its parameters and summary, its probe tables, its snapshot times and
-its animation file. No figure code: the report, the validation and the reproduction read run
-folders through here without importing matplotlib."""
+"""A run folder: making it (and clearing what a killed or earlier run left in it), and reading
+it: its parameters and summary, its probe tables, its snapshot times and its animation file. No
+figure code: the report, the validation and the reproduction read run folders through here
+without importing matplotlib."""
 
 from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
 
 from ..config import read_toml
-from .snapshots import list_snapshots
+from .atomic import TEMP_GLOB
+from .checkpoint import CHECKPOINT_DIR, list_checkpoints
+from .snapshots import SNAPSHOT_DIR, list_snapshots
 
 ANIMATION_NAME = "animation"
 """``plots/animation.mp4`` or ``plots/animation.gif`` of a run folder."""
+LAST_GOOD_NAME = "last_good.h5"
+"""In ``snapshots/``: the state before the step at which a run diverged."""
+
+
+class OutputError(OSError):
+    """The output folder cannot be used (one-line message)."""
+
+
+def default_run_dir(case_name: str) -> Path:
+    """``runs/<case>-<timestamp>`` (with a number added if that exists)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / f"{case_name}-{stamp}"
+    out, k = base, 1
+    while out.exists():
+        k += 1
+        out = Path(f"{base}-{k}")
+    return out
+
+
+def prepare_run_dir(out: Path) -> Path:
+    """Create the run folder and check that it is writable, before any work."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / SNAPSHOT_DIR).mkdir(exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_bytes(b"x")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"output folder {out} is not writable: {exc.strerror or exc}") from None
+    return out
+
+
+def remove_temporaries(run_dir: Path) -> None:
+    """Temporary files of a killed session (never complete files)."""
+    for folder in (run_dir, run_dir / SNAPSHOT_DIR, run_dir / CHECKPOINT_DIR, run_dir / "probes"):
+        if folder.is_dir():
+            for tmp in folder.glob(TEMP_GLOB):
+                try:
+                    tmp.unlink()
+                except OSError:
+                    pass
+
+
+def clear_stale(run_dir: Path) -> None:
+    """A fresh run into a used folder: its old checkpoints and summary would belong to another run."""
+    remove_temporaries(run_dir)
+    for path in [*list_checkpoints(run_dir), run_dir / "summary.json", run_dir / SNAPSHOT_DIR / LAST_GOOD_NAME]:
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError as exc:
+            raise OutputError(f"output folder {run_dir} is not writable: {exc.strerror or exc}") from None
 
 
 def load_run(run_dir: Path):

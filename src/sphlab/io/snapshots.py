@@ -106,3 +106,8 @@ def read_particles(path: str | os.PathLike) -> tuple[float, Particles]:
     arrays = {name: np.asarray(data[name], dtype=default.dtype) if name in data else default
               for name, default in base.items()}
     return t, Particles(**arrays)
+
+
+def snapshot_bytes(particles: Particles) -> int:
+    """A generous estimate of a snapshot's size (particle fields and a few extra fields)."""
+    return int(1.1 * (sum(a.nbytes for a in particles.arrays().values()) + 4 * 8 * particles.n)) + 65536

@@ -1,0 +1,565 @@
+"""The time loop: advance the scheme between events (outputs, probes, stop checks).
+
+The scheme advances many steps per call in compiled code; Python only runs between calls:
+snapshots at the output times (hit exactly), probes, checkpoints, the progress bar, the
+divergence and stop checks, and signals. A call does about 0.2 s of work, so Ctrl-C (SIGINT) or
+SIGTERM stops the run within that time, at a step boundary, with a checkpoint.
+
+Determinism. The sequence of time steps never depends on where the calls stop, so a run gives
+the same bits whatever its wall-clock timing, after a resume, and with any number of threads
+(the compiled loops are in gather form: no parallel reductions):
+
+* events (outputs, probes, the end) are at fixed simulated times; at an event the time is set to
+  the event time exactly;
+* with the adaptive (CFL) step the scheme's step depends only on the state and the next event,
+  so a call that stops after ``max_steps`` changes nothing;
+* with a fixed time step the loop keeps the clock itself, ``t_event + n dt`` from the last
+  event: it asks for whole steps only (``max_steps`` full steps, with a target time half a step
+  beyond the last) and takes the remainder to the event (if any) as one separate short step.
+  So the steps never depend on how a scheme rounds its own clock (a clock counted as
+  ``t0 + steps dt`` from the start of each call once made the last step before an event depend
+  on where the calls started);
+* checkpoints are written between calls, never at an extra stop time, so writing them (or not)
+  leaves the solution untouched.
+
+Checkpoints (``output.checkpoint_every``, s of simulated time; 0 = none; ``"auto"``, the default:
+every 10 % of ``time.t_end``, once the run has taken a minute of wall time, so short runs write
+none) go to ``RUN_DIR/checkpoints/`` (latest two kept); :func:`sphlab.resume` continues from the newest.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .. import _jit
+from .._version import __version__
+from ..cases.base import Case
+from ..config import CaseError
+from ..io.atomic import atomic_write_json, atomic_write_text, ensure_space
+from ..io.background import BackgroundOutputs, OutputHooks
+from ..io.checkpoint import CheckpointError, checkpoint_path, latest_checkpoint, write_checkpoint
+from ..io.run_folder import clear_stale, default_run_dir, prepare_run_dir, remove_temporaries
+from ..io.snapshots import SNAPSHOT_DIR, snapshot_bytes, write_snapshot
+from .errors import Diverged, Interrupted, WriteError, signal_name, writing
+from .guard import REPLAY_MAX_STEPS, describe_divergence, find_divergence, write_last_good
+from .schedules import CheckpointSchedule
+from .setup import check_initial_particles, check_settings, choose_time_step
+from .signals import SignalFlag
+
+CHUNK_WALL_S = 0.2  # aim of the wall time of one compiled call
+
+
+@dataclass
+class Result:
+    """What a run produced: the run folder and its summary."""
+
+    run_dir: Path
+    summary: dict[str, Any]
+    case: Case = field(repr=False)
+
+    @property
+    def metrics(self) -> dict[str, Any]:
+        return self.summary["metrics"]
+
+
+class Simulation:
+    """Owns the state of one run and advances it to the end time or a stop condition.
+
+    :meth:`run` is the paper's flowchart around the compiled steps: set-up checks, the run
+    folder, the t = 0 snapshot, then :meth:`_loop` (advance to the next event, check the state,
+    write what is due), then :meth:`_finish` (the final snapshot, the case's metrics, the
+    summary, the outputs of the layer above). Its parts live beside it: set-up checks
+    (:mod:`.setup`), the divergence guard (:mod:`.guard`), schedules (:mod:`.schedules`), signals
+    (:mod:`.signals`), errors (:mod:`.errors`)."""
+
+    def __init__(self, case: Case, out: str | Path | None = None, *, progress: bool = True,
+                 log=None, outputs: OutputHooks | None = None):
+        """``outputs``: what the run does beside its own files (ParaView files, figures,
+        animation, report: :class:`sphlab.post.outputs.CaseOutputs`, which :func:`sphlab.run`
+        passes); by default nothing."""
+        self.case = case
+        self.outputs = outputs if outputs is not None else OutputHooks()
+        self.particles = case.particles
+        self.scheme = case.scheme
+        self.run_dir = Path(out) if out is not None else default_run_dir(case.name)
+        self.progress = progress
+        self.log = log or (lambda msg: print(msg, file=sys.stderr))
+        self.t = 0.0
+        self.steps = 0
+        self.snapshot_index = 0
+        self.status = "ok"
+        self.probe_data: dict[str, list] = {}
+        self.warnings: list[str] = []
+        self.message = ""
+        self.compile_s = 0.0
+        self.dt_limit = float("nan")
+        self.checkpoint_index = 0
+        self.checkpoint_path: Path | None = None
+        self.last_good_path: Path | None = None
+        self._resume_from: tuple | None = None  # (path, arrays, state) when resuming
+        self._signals = SignalFlag(lambda: self.checkpoint_path)
+        self._wall_before = 0.0  # wall time of the earlier sessions of a resumed run
+        self._stepping_before = 0.0
+        self._outputs: BackgroundOutputs | None = None  # the snapshots and the output hooks, beside the solver
+        self.checkpoints = CheckpointSchedule.of(case.params.get("output.checkpoint_every", 0.0), case.t_end)
+        self.dt_fixed = 0.0  # the fixed time step (0: the scheme's adaptive step)
+        # the loop's clock and events (restored from a checkpoint on resume)
+        self.n_out = 1
+        self.next_output = min(case.output_every, case.t_end)
+        self.next_probe = case.definition.probe_every or math.inf
+        self.next_checkpoint = self.checkpoints.first()
+        self.anchor_t, self.anchor_steps = 0.0, 0  # the last event and the fixed steps since (see the module)
+        self.chunk = 16  # steps per compiled call (the first call includes loading the kernels)
+        self._wall0 = self._stepping_wall0 = time.perf_counter()
+        self.summary: dict[str, Any] = {}
+
+    def warn(self, message: str) -> None:
+        self.warnings.append(message)
+        self.log(f"warning: {message}")
+
+    def run(self) -> Result:
+        case = self.case
+        resuming = self._resume_from is not None
+        self._wall0 = self._stepping_wall0 = time.perf_counter()
+        # set-up, all before the run folder is touched: bad input stops here (exit 2)
+        if resuming:
+            found = self._restore_checkpoint()
+        else:
+            with np.errstate(all="ignore"):  # degenerate values are reported by the checks below
+                self.scheme.prepare(self.particles)
+                found = self._setup_dt() + check_settings(case, self.dt_limit, self.dt_fixed)
+                self._check_initial_state()
+        created = not self.run_dir.exists()
+        prepare_run_dir(self.run_dir)
+        try:
+            if resuming:
+                remove_temporaries(self.run_dir)
+            else:
+                clear_stale(self.run_dir)
+                with self._writing(self.run_dir / "case.toml"):
+                    atomic_write_text(self.run_dir / "case.toml", case.to_toml())
+            for message in found:
+                self.warn(message)
+            if not _jit.is_cached():
+                self.log("compiling kernels, first run only ...")
+            self._outputs = BackgroundOutputs(self.run_dir, self.outputs)
+            if not resuming:
+                case.definition.on_start(self)
+                self.write_snapshot()
+                if case.definition.probe_every:
+                    self._probe()
+        except BaseException:
+            self._close_outputs()
+            if created and not resuming:
+                shutil.rmtree(self.run_dir, ignore_errors=True)  # nothing of this run is worth keeping
+            raise
+        bar = self._progress_bar()
+        self._stepping_wall0 = time.perf_counter()
+        try:
+            with self._signals:
+                self._loop(bar)
+                if bar is not None:
+                    bar.close()
+                    bar = None
+                self._finish()
+        except Diverged as exc:
+            self.status = "diverged"
+            self.message = str(exc)
+            self._finish_quietly()
+            raise
+        except WriteError as exc:
+            self.status = "failed"
+            self.message = str(exc)
+            self._finish_quietly()
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+            self._close_outputs()
+        return Result(self.run_dir, self.summary, case)
+
+    def _loop(self, bar) -> None:
+        case = self.case
+        t_end = case.t_end
+        probe_every = case.definition.probe_every
+        first = True
+        good, save_every, since_save = None, 1, 0
+        while True:
+            if self._signals.pending is not None:
+                self._interrupt()
+            if self.t >= t_end or self.scheme.finished:
+                break
+            t_stop = min(self.next_output, self.next_probe, t_end)
+            # a copy of the state before the call (for the divergence report): before every call
+            # while that costs under 1 ms or ~2 % of the stepping, else before every few calls
+            if good is None or since_save + 1 >= save_every:
+                tick = time.perf_counter()
+                good, since_save = self._save(), 0
+                save_cost = time.perf_counter() - tick
+            else:
+                since_save += 1
+            t_prev = self.t
+            tick = time.perf_counter()
+            steps, reached = self._advance(t_stop)
+            elapsed = time.perf_counter() - tick
+            if not first and elapsed > 0 and save_cost > 1e-3:
+                save_every = max(1, min(1000, math.ceil(save_cost / (0.02 * elapsed))))
+            if first:
+                self.compile_s = elapsed
+                if self._outputs is not None:  # the kernels are loaded: the output work may start
+                    self._outputs.start()
+            # aim at ~0.2 s of work per call so that the bar moves and a signal is handled promptly
+            if steps > 0 and elapsed > 0 and not first:
+                self.chunk = int(min(max(steps * CHUNK_WALL_S / elapsed, 1), 1_000_000))
+            elif first:
+                self.chunk = 256
+            first = False
+            if bar is not None:
+                bar.update(self.t - t_prev)
+                bar.set_postfix_str(f"steps {self.steps + steps}", refresh=False)
+            self.steps += steps
+            try:
+                self.check_state()
+            except Diverged as exc:
+                if since_save == 0:  # saved just before this call: replay it step by step
+                    exc, good = self._locate_divergence(good, exc, t_stop)
+                self.last_good_path = write_last_good(self.run_dir, good)
+                kept = (f" The last good state (step {good['steps']}, t = {good['t']:.6g} s) is kept in "
+                        f"{self.last_good_path}." if self.last_good_path else "")
+                raise Diverged(self._describe(exc.what, exc.where, good["arrays"]) + kept,
+                               what=exc.what, where=exc.where, step=self.steps, t=self.t) from None
+            if self.scheme.finished:
+                break
+            if reached:
+                self.t = t_stop
+                self.anchor_t, self.anchor_steps = t_stop, 0
+                if t_stop == self.next_probe:
+                    self._probe()
+                    self.next_probe += probe_every
+                if t_stop == self.next_output or t_stop == t_end:
+                    if t_stop < t_end:
+                        self.write_snapshot()
+                    self.n_out += 1
+                    self.next_output = min(case.output_every * self.n_out, t_end)
+            self._maybe_checkpoint()
+
+    def _advance(self, t_stop: float) -> tuple[int, bool]:
+        """One compiled call towards ``t_stop``; returns (steps taken, t_stop reached)."""
+        p, scheme = self.particles, self.scheme
+        if self.dt_fixed > 0:
+            dt = self.dt_fixed
+            span = t_stop - self.anchor_t
+            full = max(int(math.floor(span / dt + 1e-9)), 0)  # whole steps from the last event
+            t0 = self.anchor_t + self.anchor_steps * dt
+            k = min(self.chunk, full - self.anchor_steps)
+            if k > 0:
+                steps, _ = scheme.advance(p, t0, t0 + (k + 0.5) * dt, k)
+                steps = int(steps)
+                self.anchor_steps += steps
+                self.t = self.anchor_t + self.anchor_steps * dt
+                if steps == 0 and not scheme.finished:
+                    raise RuntimeError(f"the scheme made no progress at t = {self.t:g} s")
+                reached = steps == k and self.anchor_steps == full and t_stop - self.t <= 1e-9 * dt
+                return steps, reached
+            steps = 0
+            if t_stop - t0 > 1e-9 * dt:  # the remainder to the event, as one short step
+                steps, _ = scheme.advance(p, t0, t_stop, 1)
+                steps = int(steps)
+            self.t = t_stop
+            return steps, True
+        steps, t = scheme.advance(p, self.t, t_stop, self.chunk)
+        steps = int(steps)
+        self.t = float(t)
+        reached = t_stop - self.t <= 1e-12
+        if steps == 0 and not reached and not scheme.finished:
+            raise RuntimeError(f"the scheme made no progress at t = {self.t:g} s")
+        return steps, reached
+
+    def write_snapshot(self) -> None:
+        """Snapshot of the current state: its fields and a copy of the particles are taken here,
+        the file is written beside the solver (:mod:`sphlab.io.background`)."""
+        self._raise_output_failure()
+        target = self.run_dir / SNAPSHOT_DIR / f"snapshot_{self.snapshot_index:04d}.h5"
+        with self._writing(target):
+            ensure_space(self.run_dir / SNAPSHOT_DIR, snapshot_bytes(self.particles))
+            extra = self.scheme.extra_fields(self.particles)
+            if self._outputs is None:
+                write_snapshot(self.run_dir, self.snapshot_index, self.t, self.steps, self.particles, extra=extra)
+            else:
+                copy = self.particles.copy()
+                args = (self.run_dir, self.snapshot_index, self.t, self.steps, copy)
+                fields = None
+                if self.outputs.wants_fields:
+                    fields = {"x": copy.x, "kind": copy.kind, "v": copy.v, **extra}
+                self._outputs.snapshot(lambda: write_snapshot(*args, extra=extra), target, self.snapshot_index, self.t,
+                                       fields)
+        self.snapshot_index += 1
+
+    def _probe(self) -> None:
+        with np.errstate(all="ignore"):  # a probe that is undefined (0/0) records NaN
+            self.case.definition.probe(self)
+
+    def _finish(self) -> None:
+        ok = self.status == "ok"
+        if ok:
+            self.write_snapshot()  # the final state
+            self._wait_outputs()
+        metrics = {}
+        if ok:
+            with self._writing(self.run_dir / "probes"):
+                with np.errstate(all="ignore"):  # an undefined metric (0/0) is written as null
+                    metrics = self.case.definition.finish(self)
+        now = time.perf_counter()
+        self.summary = {
+            "case": self.case.name,
+            "sphlab_version": __version__,
+            "particles": self.particles.counts(),
+            "steps": self.steps,
+            "t_end": self.t,
+            "wall_s": self._wall_before + (now - self._wall0),
+            "stepping_s": self._stepping_before + (now - self._stepping_wall0),
+            "first_call_s": self.compile_s,
+            "status": self.status,
+            "dt": self.scheme.dt_used(),
+            "dt_stability_limit": self.dt_limit,
+            "info": self.case.info,
+            "warnings": self.warnings,
+            "metrics": metrics,
+        }
+        if not ok:
+            self.summary["message"] = self.message
+        if self.status == "interrupted" and self.checkpoint_path is not None:
+            self.summary["checkpoint"] = str(self.checkpoint_path)
+        if self.status == "diverged" and self.last_good_path is not None:
+            self.summary["last_good"] = str(self.last_good_path)
+        with self._writing(self.run_dir / "summary.json"):
+            atomic_write_json(self.run_dir / "summary.json", self.summary)
+        if ok:  # the outputs beyond the run's own files (figures, report...)
+            self.outputs.after_run(self.run_dir, self._wait_all_outputs, self._writing, self.log)
+
+    def _finish_quietly(self) -> None:
+        """The summary of a failed run, if it can still be written."""
+        try:
+            self._finish()
+        except (WriteError, OSError):
+            pass
+
+    def _wait_all_outputs(self) -> None:
+        """Every output job is done (the first error of the hooks' jobs raised)."""
+        if self._outputs is not None:
+            self._outputs.wait()
+
+    def _setup_dt(self) -> list[str]:
+        """Set the scheme's time step; return warnings (not yet logged)."""
+        self.dt_limit, self.dt_fixed, found = choose_time_step(self.case, self.scheme)
+        return found
+
+    def _check_initial_state(self) -> None:
+        """Bad input shows as a non-finite initial state: refuse it before any work."""
+        check_initial_particles(self.particles)
+        try:
+            self.check_state()
+        except Diverged as exc:
+            p = self.particles
+            ids = ", ".join(str(p.id[i]) for i in exc.where[:3]) + (" ..." if len(exc.where) > 3 else "")
+            raise CaseError(f"the initial state already fails the run's checks: {exc.what} (particle ids {ids}); "
+                            f"check the case's physics and geometry values") from None
+
+    def check_state(self) -> None:
+        """Raise Diverged on NaN/inf, a fluid particle outside the domain or a density outside
+        the scheme's band (:mod:`sphlab.simulation.guard`)."""
+        found = find_divergence(self.particles, self.case.domain, self.scheme.density_band)
+        if found is not None:
+            what, where = found
+            raise Diverged(self._describe(what, where), what=what, where=where, step=self.steps, t=self.t)
+
+    def _describe(self, what: str, where: np.ndarray, before: dict | None = None) -> str:
+        return describe_divergence(self.particles, what, where, self.steps, self.t, self.scheme.divergence_hint(),
+                                   before)
+
+    def _save(self) -> dict[str, Any]:
+        """A copy of the state before a compiled call (to replay it, or to keep it)."""
+        return {"arrays": {k: v.copy() for k, v in self.particles.arrays().items()},
+                "t": self.t, "steps": self.steps, "anchor_t": self.anchor_t,
+                "anchor_steps": self.anchor_steps, "scheme": self.scheme.checkpoint_state(),
+                "scheme_arrays": self._scheme_arrays()}
+
+    def _restore(self, saved: dict[str, Any]) -> None:
+        for name, arr in saved["arrays"].items():
+            getattr(self.particles, name)[...] = arr
+        self.t, self.steps = saved["t"], saved["steps"]
+        self.anchor_t, self.anchor_steps = saved["anchor_t"], saved["anchor_steps"]
+        self.scheme.restore_state(saved["scheme"])
+        self.scheme.restore_arrays(saved["scheme_arrays"])
+
+    def _locate_divergence(self, before: dict, exc: Diverged, t_stop: float) -> tuple[Diverged, dict]:
+        """Replay the failing call one step at a time from ``before`` (the steps are the same
+        whatever the call size) to find the first step that fails; return its Diverged and the
+        state just before it."""
+        n = self.steps - before["steps"]
+        if n <= 1 or n > REPLAY_MAX_STEPS:
+            return exc, before
+        failed = self._save()
+        self._restore(before)
+        chunk, self.chunk = self.chunk, 1
+        try:
+            for _ in range(n):
+                prev = self._save()
+                steps, _ = self._advance(t_stop)
+                self.steps += steps
+                try:
+                    self.check_state()
+                except Diverged as first:
+                    return first, prev
+        finally:
+            self.chunk = chunk
+        self._restore(failed)  # the replay did not fail (it should): report the call as it was
+        return exc, before
+
+    def _writing(self, what):
+        """Turn an OSError while writing ``what`` into a one-line WriteError (disk full...)."""
+        return writing(what, lambda: f"the run stopped at step {self.steps}, t = {self.t:.6g} s, and the files "
+                                     f"written before are kept in {self.run_dir}")
+
+    def _raise_output_failure(self) -> None:
+        """A snapshot written beside the solver failed: stop the run as a failed write would."""
+        failed = self._outputs.failed if self._outputs is not None else None
+        if failed is not None:
+            path, exc = failed
+            with self._writing(path):
+                raise exc
+
+    def _wait_outputs(self) -> None:
+        """Every snapshot queued so far is on disk (or its failure raised)."""
+        if self._outputs is not None:
+            self._outputs.close_snapshots()
+            self._raise_output_failure()
+
+    def _close_outputs(self) -> None:
+        if self._outputs is not None:
+            self._outputs.close()
+            self._outputs = None
+
+    def _loop_state(self) -> dict[str, Any]:
+        return {
+            "t": self.t, "steps": self.steps, "snapshot_index": self.snapshot_index,
+            "n_out": self.n_out, "next_output": self.next_output, "next_probe": self.next_probe,
+            "next_checkpoint": self.next_checkpoint, "checkpoint_index": self.checkpoint_index,
+            "anchor_t": self.anchor_t, "anchor_steps": self.anchor_steps,
+            "probe_data": self.probe_data, "warnings": self.warnings,
+            "scheme": self.scheme.checkpoint_state(), "scheme_arrays": self._scheme_arrays(),
+            "compile_s": self.compile_s,
+            "wall_s": self._wall_before + (time.perf_counter() - self._wall0),
+            "stepping_s": self._stepping_before + (time.perf_counter() - self._stepping_wall0),
+        }
+
+    def _scheme_arrays(self) -> dict[str, np.ndarray]:
+        """Copies of the scheme's arrays beyond the particles that the next step needs."""
+        return {k: np.array(v, copy=True) for k, v in self.scheme.state_arrays().items()}
+
+    def write_checkpoint(self) -> Path:
+        """Write a restart file of the current state (between two compiled calls), once every
+        snapshot before it is on disk."""
+        self._wait_outputs()
+        target = checkpoint_path(self.run_dir, self.checkpoint_index)
+        with self._writing(target):
+            path = write_checkpoint(self.run_dir, self.checkpoint_index, self.particles.arrays(),
+                                    self._loop_state(), case_toml=self.case.to_toml())
+        self.checkpoint_index += 1
+        self.checkpoint_path = path
+        return path
+
+    def _maybe_checkpoint(self) -> None:
+        if not self.checkpoints.due(self.t, self.next_checkpoint):
+            return
+        self.next_checkpoint = self.checkpoints.after(self.t)
+        if self.checkpoints.wanted(time.perf_counter() - self._wall0):
+            self.write_checkpoint()
+
+    def _interrupt(self) -> None:
+        signum = self._signals.pending
+        path = self.write_checkpoint()
+        self.status = "interrupted"
+        self.message = (f"interrupted by {signal_name(signum)} at step {self.steps}, t = {self.t:.6g} s; "
+                        f"checkpoint {path}; continue with: sphlab resume {self.run_dir}")
+        self._finish()
+        raise Interrupted(self.message, signum, path)
+
+    @classmethod
+    def from_run_dir(cls, run_dir: str | Path, *, progress: bool = True, log=None,
+                     outputs: Callable[[Case], OutputHooks] | None = None) -> "Simulation":
+        """A simulation that continues the run in ``run_dir`` from its newest checkpoint
+        (``outputs(case)``: its output hooks, see :meth:`__init__`).
+
+        Raises CaseError when the folder is not a run folder, has no usable checkpoint, or its
+        case.toml no longer matches the checkpoint."""
+        import tomllib
+
+        from ..cases import load_case
+        run_dir = Path(run_dir)
+        if not (run_dir / "case.toml").is_file():
+            raise CaseError(f"{run_dir} is not a run folder (no case.toml in it)")
+        case = load_case(run_dir / "case.toml")
+        try:
+            found = latest_checkpoint(run_dir)
+        except CheckpointError as exc:
+            raise CaseError(f"cannot resume: {exc}") from None
+        if found is None:
+            raise CaseError(f"{run_dir} has no checkpoint to resume from (see output.checkpoint_every)")
+        path, arrays, state, case_toml = found
+        try:
+            same = tomllib.loads(case_toml) == tomllib.loads(case.to_toml())
+        except tomllib.TOMLDecodeError:
+            same = False
+        if not same:
+            raise CaseError(f"{run_dir}/case.toml differs from the case of checkpoint {path.name}; "
+                            f"resume needs the case the run started with")
+        if set(arrays) != set(case.particles.arrays()) or len(arrays["x"]) != case.particles.n:
+            raise CaseError(f"checkpoint {path} does not match the particles of {run_dir}/case.toml")
+        sim = cls(case, run_dir, progress=progress, log=log, outputs=outputs(case) if outputs else None)
+        sim._resume_from = (path, arrays, state)
+        return sim
+
+    def _restore_checkpoint(self) -> list[str]:
+        """Rebuild the state of the checkpoint: the case's probes start from the initial state
+        (as in the first session), then the particles, the scheme's derived structures and its
+        scalars, the probe series and the loop's counters."""
+        path, arrays, state = self._resume_from
+        self.case.definition.on_start(self)  # sees the initial particles, like the first session
+        for name, arr in arrays.items():
+            current = getattr(self.particles, name)
+            if current.shape == arr.shape:
+                current[...] = arr
+            else:
+                setattr(self.particles, name, np.array(arr, dtype=current.dtype))
+        self.scheme.prepare(self.particles)  # cell lists, neighbour lists, work arrays
+        self._setup_dt()
+        self.scheme.restore_state(state["scheme"])
+        self.scheme.restore_arrays(state.get("scheme_arrays", {}))
+        for key in ("t", "steps", "snapshot_index", "n_out", "next_output", "next_probe", "next_checkpoint",
+                    "checkpoint_index", "anchor_t", "anchor_steps", "probe_data", "compile_s"):
+            setattr(self, key, state[key])
+        self.warnings = list(state.get("warnings", []))
+        self._wall_before = float(state.get("wall_s", 0.0))
+        self._stepping_before = float(state.get("stepping_s", 0.0))
+        self.checkpoint_path = path
+        if self.checkpoints.every > 0:  # the interval may only be read now
+            self.next_checkpoint = self.checkpoints.after(self.t)
+        self.log(f"resuming {self.run_dir} from {path.name}: step {self.steps}, t = {self.t:.6g} s")
+        return []
+
+    def _progress_bar(self):
+        if not self.progress or not sys.stderr.isatty():
+            return None
+        from tqdm import tqdm
+        return tqdm(total=self.case.t_end, initial=self.t, unit="s", unit_scale=False, desc=self.case.name,
+                    bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.4g}/{total:.4g} s "
+                               "[{elapsed}<{remaining}, {postfix}]", file=sys.stderr, leave=False)
