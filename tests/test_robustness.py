@@ -207,7 +207,7 @@ TINY_PLATE = ["plate", "--set", "geometry.np=10", "--set", "time.t_end=0.01", "-
 
 
 def test_disk_full_mid_run_keeps_what_was_written(tmp_path, capsys, monkeypatch):
-    import sphlab.simulation.loop as simulation  # the time loop's module, where it writes snapshots
+    import sphlab.simulation.snapshots as simulation  # where the run writes its snapshots
     calls = []
     real = simulation.write_snapshot
 

@@ -43,16 +43,17 @@ from .. import _jit
 from .._version import __version__
 from ..cases.base import Case
 from ..config import CaseError
-from ..io.atomic import atomic_write_json, atomic_write_text, ensure_space
-from ..io.background import BackgroundOutputs, OutputHooks
-from ..io.checkpoint import CheckpointError, checkpoint_path, latest_checkpoint, write_checkpoint
+from ..io.atomic import atomic_write_json, atomic_write_text
+from ..io.background import OutputHooks
+from ..io.checkpoint import checkpoint_path, write_checkpoint
 from ..io.run_folder import clear_stale, default_run_dir, prepare_run_dir, remove_temporaries
-from ..io.snapshots import SNAPSHOT_DIR, snapshot_bytes, write_snapshot
 from .errors import Diverged, Interrupted, WriteError, signal_name, writing
+from .resume import checkpoint_to_resume, progress_bar
 from .guard import REPLAY_MAX_STEPS, describe_divergence, find_divergence, write_last_good
 from .schedules import CheckpointSchedule
 from .setup import check_initial_particles, check_settings, choose_time_step
 from .signals import SignalFlag
+from .snapshots import SnapshotWriter
 
 CHUNK_WALL_S = 0.2  # aim of the wall time of one compiled call
 
@@ -94,7 +95,6 @@ class Simulation:
         self.log = log or (lambda msg: print(msg, file=sys.stderr))
         self.t = 0.0
         self.steps = 0
-        self.snapshot_index = 0
         self.status = "ok"
         self.probe_data: dict[str, list] = {}
         self.warnings: list[str] = []
@@ -108,7 +108,7 @@ class Simulation:
         self._signals = SignalFlag(lambda: self.checkpoint_path)
         self._wall_before = 0.0  # wall time of the earlier sessions of a resumed run
         self._stepping_before = 0.0
-        self._outputs: BackgroundOutputs | None = None  # the snapshots and the output hooks, beside the solver
+        self.snapshots = SnapshotWriter(self.run_dir, self.outputs, self._writing)
         self.checkpoints = CheckpointSchedule.of(case.params.get("output.checkpoint_every", 0.0), case.t_end)
         self.dt_fixed = 0.0  # the fixed time step (0: the scheme's adaptive step)
         # the loop's clock and events (restored from a checkpoint on resume)
@@ -150,14 +150,14 @@ class Simulation:
                 self.warn(message)
             if not _jit.is_cached():
                 self.log("compiling kernels, first run only ...")
-            self._outputs = BackgroundOutputs(self.run_dir, self.outputs)
+            self.snapshots.open()
             if not resuming:
                 case.definition.on_start(self)
-                self.write_snapshot()
+                self.snapshots.write(self.particles, self.scheme, self.t, self.steps)
                 if case.definition.probe_every:
                     self._probe()
         except BaseException:
-            self._close_outputs()
+            self.snapshots.close()
             if created and not resuming:
                 shutil.rmtree(self.run_dir, ignore_errors=True)  # nothing of this run is worth keeping
             raise
@@ -183,7 +183,7 @@ class Simulation:
         finally:
             if bar is not None:
                 bar.close()
-            self._close_outputs()
+            self.snapshots.close()
         return Result(self.run_dir, self.summary, case)
 
     def _loop(self, bar) -> None:
@@ -214,8 +214,7 @@ class Simulation:
                 save_every = max(1, min(1000, math.ceil(save_cost / (0.02 * elapsed))))
             if first:
                 self.compile_s = elapsed
-                if self._outputs is not None:  # the kernels are loaded: the output work may start
-                    self._outputs.start()
+                self.snapshots.start()  # the kernels are loaded: the output work may start
             # aim at ~0.2 s of work per call so that the bar moves and a signal is handled promptly
             if steps > 0 and elapsed > 0 and not first:
                 self.chunk = int(min(max(steps * CHUNK_WALL_S / elapsed, 1), 1_000_000))
@@ -246,7 +245,7 @@ class Simulation:
                     self.next_probe += probe_every
                 if t_stop == self.next_output or t_stop == t_end:
                     if t_stop < t_end:
-                        self.write_snapshot()
+                        self.snapshots.write(self.particles, self.scheme, self.t, self.steps)
                     self.n_out += 1
                     self.next_output = min(case.output_every * self.n_out, t_end)
             self._maybe_checkpoint()
@@ -283,26 +282,6 @@ class Simulation:
             raise RuntimeError(f"the scheme made no progress at t = {self.t:g} s")
         return steps, reached
 
-    def write_snapshot(self) -> None:
-        """Snapshot of the current state: its fields and a copy of the particles are taken here,
-        the file is written beside the solver (:mod:`sphlab.io.background`)."""
-        self._raise_output_failure()
-        target = self.run_dir / SNAPSHOT_DIR / f"snapshot_{self.snapshot_index:04d}.h5"
-        with self._writing(target):
-            ensure_space(self.run_dir / SNAPSHOT_DIR, snapshot_bytes(self.particles))
-            extra = self.scheme.extra_fields(self.particles)
-            if self._outputs is None:
-                write_snapshot(self.run_dir, self.snapshot_index, self.t, self.steps, self.particles, extra=extra)
-            else:
-                copy = self.particles.copy()
-                args = (self.run_dir, self.snapshot_index, self.t, self.steps, copy)
-                fields = None
-                if self.outputs.wants_fields:
-                    fields = {"x": copy.x, "kind": copy.kind, "v": copy.v, **extra}
-                self._outputs.snapshot(lambda: write_snapshot(*args, extra=extra), target, self.snapshot_index, self.t,
-                                       fields)
-        self.snapshot_index += 1
-
     def _probe(self) -> None:
         with np.errstate(all="ignore"):  # a probe that is undefined (0/0) records NaN
             self.case.definition.probe(self)
@@ -310,8 +289,8 @@ class Simulation:
     def _finish(self) -> None:
         ok = self.status == "ok"
         if ok:
-            self.write_snapshot()  # the final state
-            self._wait_outputs()
+            self.snapshots.write(self.particles, self.scheme, self.t, self.steps)  # the final state
+            self.snapshots.wait_snapshots()
         metrics = {}
         if ok:
             with self._writing(self.run_dir / "probes"):
@@ -343,7 +322,7 @@ class Simulation:
         with self._writing(self.run_dir / "summary.json"):
             atomic_write_json(self.run_dir / "summary.json", self.summary)
         if ok:  # the outputs beyond the run's own files (figures, report...)
-            self.outputs.after_run(self.run_dir, self._wait_all_outputs, self._writing, self.log)
+            self.outputs.after_run(self.run_dir, self.snapshots.wait_all, self._writing, self.log)
 
     def _finish_quietly(self) -> None:
         """The summary of a failed run, if it can still be written."""
@@ -351,11 +330,6 @@ class Simulation:
             self._finish()
         except (WriteError, OSError):
             pass
-
-    def _wait_all_outputs(self) -> None:
-        """Every output job is done (the first error of the hooks' jobs raised)."""
-        if self._outputs is not None:
-            self._outputs.wait()
 
     def _setup_dt(self) -> list[str]:
         """Set the scheme's time step; return warnings (not yet logged)."""
@@ -429,28 +403,9 @@ class Simulation:
         return writing(what, lambda: f"the run stopped at step {self.steps}, t = {self.t:.6g} s, and the files "
                                      f"written before are kept in {self.run_dir}")
 
-    def _raise_output_failure(self) -> None:
-        """A snapshot written beside the solver failed: stop the run as a failed write would."""
-        failed = self._outputs.failed if self._outputs is not None else None
-        if failed is not None:
-            path, exc = failed
-            with self._writing(path):
-                raise exc
-
-    def _wait_outputs(self) -> None:
-        """Every snapshot queued so far is on disk (or its failure raised)."""
-        if self._outputs is not None:
-            self._outputs.close_snapshots()
-            self._raise_output_failure()
-
-    def _close_outputs(self) -> None:
-        if self._outputs is not None:
-            self._outputs.close()
-            self._outputs = None
-
     def _loop_state(self) -> dict[str, Any]:
         return {
-            "t": self.t, "steps": self.steps, "snapshot_index": self.snapshot_index,
+            "t": self.t, "steps": self.steps, "snapshot_index": self.snapshots.index,
             "n_out": self.n_out, "next_output": self.next_output, "next_probe": self.next_probe,
             "next_checkpoint": self.next_checkpoint, "checkpoint_index": self.checkpoint_index,
             "anchor_t": self.anchor_t, "anchor_steps": self.anchor_steps,
@@ -468,7 +423,7 @@ class Simulation:
     def write_checkpoint(self) -> Path:
         """Write a restart file of the current state (between two compiled calls), once every
         snapshot before it is on disk."""
-        self._wait_outputs()
+        self.snapshots.wait_snapshots()
         target = checkpoint_path(self.run_dir, self.checkpoint_index)
         with self._writing(target):
             path = write_checkpoint(self.run_dir, self.checkpoint_index, self.particles.arrays(),
@@ -497,35 +452,11 @@ class Simulation:
     def from_run_dir(cls, run_dir: str | Path, *, progress: bool = True, log=None,
                      outputs: Callable[[Case], OutputHooks] | None = None) -> "Simulation":
         """A simulation that continues the run in ``run_dir`` from its newest checkpoint
-        (``outputs(case)``: its output hooks, see :meth:`__init__`).
-
-        Raises CaseError when the folder is not a run folder, has no usable checkpoint, or its
-        case.toml no longer matches the checkpoint."""
-        import tomllib
-
-        from ..cases import load_case
-        run_dir = Path(run_dir)
-        if not (run_dir / "case.toml").is_file():
-            raise CaseError(f"{run_dir} is not a run folder (no case.toml in it)")
-        case = load_case(run_dir / "case.toml")
-        try:
-            found = latest_checkpoint(run_dir)
-        except CheckpointError as exc:
-            raise CaseError(f"cannot resume: {exc}") from None
-        if found is None:
-            raise CaseError(f"{run_dir} has no checkpoint to resume from (see output.checkpoint_every)")
-        path, arrays, state, case_toml = found
-        try:
-            same = tomllib.loads(case_toml) == tomllib.loads(case.to_toml())
-        except tomllib.TOMLDecodeError:
-            same = False
-        if not same:
-            raise CaseError(f"{run_dir}/case.toml differs from the case of checkpoint {path.name}; "
-                            f"resume needs the case the run started with")
-        if set(arrays) != set(case.particles.arrays()) or len(arrays["x"]) != case.particles.n:
-            raise CaseError(f"checkpoint {path} does not match the particles of {run_dir}/case.toml")
+        (``outputs(case)``: its output hooks, see :meth:`__init__`). Raises CaseError when the
+        folder cannot be resumed (:func:`~sphlab.simulation.resume.checkpoint_to_resume`)."""
+        case, found = checkpoint_to_resume(Path(run_dir))
         sim = cls(case, run_dir, progress=progress, log=log, outputs=outputs(case) if outputs else None)
-        sim._resume_from = (path, arrays, state)
+        sim._resume_from = found
         return sim
 
     def _restore_checkpoint(self) -> list[str]:
@@ -544,9 +475,10 @@ class Simulation:
         self._setup_dt()
         self.scheme.restore_state(state["scheme"])
         self.scheme.restore_arrays(state.get("scheme_arrays", {}))
-        for key in ("t", "steps", "snapshot_index", "n_out", "next_output", "next_probe", "next_checkpoint",
+        for key in ("t", "steps", "n_out", "next_output", "next_probe", "next_checkpoint",
                     "checkpoint_index", "anchor_t", "anchor_steps", "probe_data", "compile_s"):
             setattr(self, key, state[key])
+        self.snapshots.index = state["snapshot_index"]
         self.warnings = list(state.get("warnings", []))
         self._wall_before = float(state.get("wall_s", 0.0))
         self._stepping_before = float(state.get("stepping_s", 0.0))
@@ -557,9 +489,4 @@ class Simulation:
         return []
 
     def _progress_bar(self):
-        if not self.progress or not sys.stderr.isatty():
-            return None
-        from tqdm import tqdm
-        return tqdm(total=self.case.t_end, initial=self.t, unit="s", unit_scale=False, desc=self.case.name,
-                    bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.4g}/{total:.4g} s "
-                               "[{elapsed}<{remaining}, {postfix}]", file=sys.stderr, leave=False)
+        return progress_bar(self.case, self.t) if self.progress else None
