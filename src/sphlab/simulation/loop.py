@@ -45,11 +45,12 @@ from ..cases.base import Case
 from ..config import CaseError
 from ..io.atomic import atomic_write_json, atomic_write_text
 from ..io.background import OutputHooks
-from ..io.checkpoint import checkpoint_path, write_checkpoint
 from ..io.run_folder import clear_stale, default_run_dir, prepare_run_dir, remove_temporaries
 from .errors import Diverged, Interrupted, WriteError, signal_name, writing
 from .resume import checkpoint_to_resume, progress_bar
-from .guard import REPLAY_MAX_STEPS, describe_divergence, find_divergence, write_last_good
+from . import checkpoints
+from .guard import describe_divergence, find_divergence, write_last_good
+from .replay import locate_divergence, save_state
 from .schedules import CheckpointSchedule
 from .setup import check_initial_particles, check_settings, choose_time_step
 from .signals import SignalFlag
@@ -109,13 +110,13 @@ class Simulation:
         self._wall_before = 0.0  # wall time of the earlier sessions of a resumed run
         self._stepping_before = 0.0
         self.snapshots = SnapshotWriter(self.run_dir, self.outputs, self._writing)
-        self.checkpoints = CheckpointSchedule.of(case.params.get("output.checkpoint_every", 0.0), case.t_end)
+        self.checkpoint_schedule = CheckpointSchedule.of(case.params.get("output.checkpoint_every", 0.0), case.t_end)
         self.dt_fixed = 0.0  # the fixed time step (0: the scheme's adaptive step)
         # the loop's clock and events (restored from a checkpoint on resume)
         self.n_out = 1
         self.next_output = min(case.output_every, case.t_end)
         self.next_probe = case.definition.probe_every or math.inf
-        self.next_checkpoint = self.checkpoints.first()
+        self.next_checkpoint = self.checkpoint_schedule.first()
         self.anchor_t, self.anchor_steps = 0.0, 0  # the last event and the fixed steps since (see the module)
         self.chunk = 16  # steps per compiled call (the first call includes loading the kernels)
         self._wall0 = self._stepping_wall0 = time.perf_counter()
@@ -131,7 +132,7 @@ class Simulation:
         self._wall0 = self._stepping_wall0 = time.perf_counter()
         # set-up, all before the run folder is touched: bad input stops here (exit 2)
         if resuming:
-            found = self._restore_checkpoint()
+            found = checkpoints.restore(self)
         else:
             with np.errstate(all="ignore"):  # degenerate values are reported by the checks below
                 self.scheme.prepare(self.particles)
@@ -202,7 +203,7 @@ class Simulation:
             # while that costs under 1 ms or ~2 % of the stepping, else before every few calls
             if good is None or since_save + 1 >= save_every:
                 tick = time.perf_counter()
-                good, since_save = self._save(), 0
+                good, since_save = save_state(self), 0
                 save_cost = time.perf_counter() - tick
             else:
                 since_save += 1
@@ -229,7 +230,7 @@ class Simulation:
                 self.check_state()
             except Diverged as exc:
                 if since_save == 0:  # saved just before this call: replay it step by step
-                    exc, good = self._locate_divergence(good, exc, t_stop)
+                    exc, good = locate_divergence(self, good, exc, t_stop)
                 self.last_good_path = write_last_good(self.run_dir, good)
                 kept = (f" The last good state (step {good['steps']}, t = {good['t']:.6g} s) is kept in "
                         f"{self.last_good_path}." if self.last_good_path else "")
@@ -359,84 +360,20 @@ class Simulation:
         return describe_divergence(self.particles, what, where, self.steps, self.t, self.scheme.divergence_hint(),
                                    before)
 
-    def _save(self) -> dict[str, Any]:
-        """A copy of the state before a compiled call (to replay it, or to keep it)."""
-        return {"arrays": {k: v.copy() for k, v in self.particles.arrays().items()},
-                "t": self.t, "steps": self.steps, "anchor_t": self.anchor_t,
-                "anchor_steps": self.anchor_steps, "scheme": self.scheme.checkpoint_state(),
-                "scheme_arrays": self._scheme_arrays()}
-
-    def _restore(self, saved: dict[str, Any]) -> None:
-        for name, arr in saved["arrays"].items():
-            getattr(self.particles, name)[...] = arr
-        self.t, self.steps = saved["t"], saved["steps"]
-        self.anchor_t, self.anchor_steps = saved["anchor_t"], saved["anchor_steps"]
-        self.scheme.restore_state(saved["scheme"])
-        self.scheme.restore_arrays(saved["scheme_arrays"])
-
-    def _locate_divergence(self, before: dict, exc: Diverged, t_stop: float) -> tuple[Diverged, dict]:
-        """Replay the failing call one step at a time from ``before`` (the steps are the same
-        whatever the call size) to find the first step that fails; return its Diverged and the
-        state just before it."""
-        n = self.steps - before["steps"]
-        if n <= 1 or n > REPLAY_MAX_STEPS:
-            return exc, before
-        failed = self._save()
-        self._restore(before)
-        chunk, self.chunk = self.chunk, 1
-        try:
-            for _ in range(n):
-                prev = self._save()
-                steps, _ = self._advance(t_stop)
-                self.steps += steps
-                try:
-                    self.check_state()
-                except Diverged as first:
-                    return first, prev
-        finally:
-            self.chunk = chunk
-        self._restore(failed)  # the replay did not fail (it should): report the call as it was
-        return exc, before
-
     def _writing(self, what):
         """Turn an OSError while writing ``what`` into a one-line WriteError (disk full...)."""
         return writing(what, lambda: f"the run stopped at step {self.steps}, t = {self.t:.6g} s, and the files "
                                      f"written before are kept in {self.run_dir}")
 
-    def _loop_state(self) -> dict[str, Any]:
-        return {
-            "t": self.t, "steps": self.steps, "snapshot_index": self.snapshots.index,
-            "n_out": self.n_out, "next_output": self.next_output, "next_probe": self.next_probe,
-            "next_checkpoint": self.next_checkpoint, "checkpoint_index": self.checkpoint_index,
-            "anchor_t": self.anchor_t, "anchor_steps": self.anchor_steps,
-            "probe_data": self.probe_data, "warnings": self.warnings,
-            "scheme": self.scheme.checkpoint_state(), "scheme_arrays": self._scheme_arrays(),
-            "compile_s": self.compile_s,
-            "wall_s": self._wall_before + (time.perf_counter() - self._wall0),
-            "stepping_s": self._stepping_before + (time.perf_counter() - self._stepping_wall0),
-        }
-
-    def _scheme_arrays(self) -> dict[str, np.ndarray]:
-        """Copies of the scheme's arrays beyond the particles that the next step needs."""
-        return {k: np.array(v, copy=True) for k, v in self.scheme.state_arrays().items()}
-
     def write_checkpoint(self) -> Path:
-        """Write a restart file of the current state (between two compiled calls), once every
-        snapshot before it is on disk."""
-        self.snapshots.wait_snapshots()
-        target = checkpoint_path(self.run_dir, self.checkpoint_index)
-        with self._writing(target):
-            path = write_checkpoint(self.run_dir, self.checkpoint_index, self.particles.arrays(),
-                                    self._loop_state(), case_toml=self.case.to_toml())
-        self.checkpoint_index += 1
-        self.checkpoint_path = path
-        return path
+        """Write a restart file of the current state (:mod:`.checkpoints`)."""
+        return checkpoints.write(self)
 
     def _maybe_checkpoint(self) -> None:
-        if not self.checkpoints.due(self.t, self.next_checkpoint):
+        if not self.checkpoint_schedule.due(self.t, self.next_checkpoint):
             return
-        self.next_checkpoint = self.checkpoints.after(self.t)
-        if self.checkpoints.wanted(time.perf_counter() - self._wall0):
+        self.next_checkpoint = self.checkpoint_schedule.after(self.t)
+        if self.checkpoint_schedule.wanted(time.perf_counter() - self._wall0):
             self.write_checkpoint()
 
     def _interrupt(self) -> None:
@@ -458,35 +395,6 @@ class Simulation:
         sim = cls(case, run_dir, progress=progress, log=log, outputs=outputs(case) if outputs else None)
         sim._resume_from = found
         return sim
-
-    def _restore_checkpoint(self) -> list[str]:
-        """Rebuild the state of the checkpoint: the case's probes start from the initial state
-        (as in the first session), then the particles, the scheme's derived structures and its
-        scalars, the probe series and the loop's counters."""
-        path, arrays, state = self._resume_from
-        self.case.definition.on_start(self)  # sees the initial particles, like the first session
-        for name, arr in arrays.items():
-            current = getattr(self.particles, name)
-            if current.shape == arr.shape:
-                current[...] = arr
-            else:
-                setattr(self.particles, name, np.array(arr, dtype=current.dtype))
-        self.scheme.prepare(self.particles)  # cell lists, neighbour lists, work arrays
-        self._setup_dt()
-        self.scheme.restore_state(state["scheme"])
-        self.scheme.restore_arrays(state.get("scheme_arrays", {}))
-        for key in ("t", "steps", "n_out", "next_output", "next_probe", "next_checkpoint",
-                    "checkpoint_index", "anchor_t", "anchor_steps", "probe_data", "compile_s"):
-            setattr(self, key, state[key])
-        self.snapshots.index = state["snapshot_index"]
-        self.warnings = list(state.get("warnings", []))
-        self._wall_before = float(state.get("wall_s", 0.0))
-        self._stepping_before = float(state.get("stepping_s", 0.0))
-        self.checkpoint_path = path
-        if self.checkpoints.every > 0:  # the interval may only be read now
-            self.next_checkpoint = self.checkpoints.after(self.t)
-        self.log(f"resuming {self.run_dir} from {path.name}: step {self.steps}, t = {self.t:.6g} s")
-        return []
 
     def _progress_bar(self):
         return progress_bar(self.case, self.t) if self.progress else None

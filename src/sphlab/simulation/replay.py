@@ -1,0 +1,61 @@
+"""Where a run diverged, exactly: the state is copied before a compiled call; when the call
+ends in a divergence, it is replayed from that copy one step at a time (the steps are the same
+whatever the call size) to find the first step that fails, and the state just before it is kept
+(``snapshots/last_good.h5``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .errors import Diverged
+from .guard import REPLAY_MAX_STEPS
+
+
+def scheme_arrays(scheme) -> dict[str, np.ndarray]:
+    """Copies of the scheme's arrays beyond the particles that the next step needs."""
+    return {k: np.array(v, copy=True) for k, v in scheme.state_arrays().items()}
+
+
+def save_state(sim) -> dict[str, Any]:
+    """A copy of the state before a compiled call (to replay it, or to keep it)."""
+    return {"arrays": {k: v.copy() for k, v in sim.particles.arrays().items()},
+            "t": sim.t, "steps": sim.steps, "anchor_t": sim.anchor_t,
+            "anchor_steps": sim.anchor_steps, "scheme": sim.scheme.checkpoint_state(),
+            "scheme_arrays": scheme_arrays(sim.scheme)}
+
+
+def restore_state(sim, saved: dict[str, Any]) -> None:
+    for name, arr in saved["arrays"].items():
+        getattr(sim.particles, name)[...] = arr
+    sim.t, sim.steps = saved["t"], saved["steps"]
+    sim.anchor_t, sim.anchor_steps = saved["anchor_t"], saved["anchor_steps"]
+    sim.scheme.restore_state(saved["scheme"])
+    sim.scheme.restore_arrays(saved["scheme_arrays"])
+
+
+def locate_divergence(sim, before: dict, exc: Diverged, t_stop: float) -> tuple[Diverged, dict]:
+    """Replay the failing call one step at a time from ``before`` (the steps are the same
+    whatever the call size) to find the first step that fails; return its Diverged and the
+    state just before it."""
+    n = sim.steps - before["steps"]
+    if n <= 1 or n > REPLAY_MAX_STEPS:
+        return exc, before
+    failed = save_state(sim)
+    restore_state(sim, before)
+    chunk, sim.chunk = sim.chunk, 1
+    try:
+        for _ in range(n):
+            prev = save_state(sim)
+            steps, _ = sim._advance(t_stop)
+            sim.steps += steps
+            try:
+                sim.check_state()
+            except Diverged as first:
+                return first, prev
+    finally:
+        sim.chunk = chunk
+    restore_state(sim, failed)  # the replay did not fail (it should): report the call as it was
+    return exc, before
+
