@@ -27,8 +27,8 @@ def loop_state(sim) -> dict[str, Any]:
         "probe_data": sim.probe_data, "warnings": sim.warnings,
         "scheme": sim.scheme.checkpoint_state(), "scheme_arrays": scheme_arrays(sim.scheme),
         "compile_s": sim.compile_s,
-        "wall_s": sim._wall_before + (time.perf_counter() - sim._wall0),
-        "stepping_s": sim._stepping_before + (time.perf_counter() - sim._stepping_wall0),
+        "wall_s": sim.wall_s_before + (time.perf_counter() - sim.wall_start),
+        "stepping_s": sim.stepping_s_before + (time.perf_counter() - sim.stepping_start),
     }
 
 
@@ -49,7 +49,7 @@ def restore(sim) -> list[str]:
     """Rebuild the state of the checkpoint: the case's probes start from the initial state
     (as in the first session), then the particles, the scheme's derived structures and its
     scalars, the probe series and the loop's counters."""
-    path, arrays, state = sim._resume_from
+    path, arrays, state = sim.resume_from
     sim.case.definition.on_start(sim)  # sees the initial particles, like the first session
     for name, arr in arrays.items():
         current = getattr(sim.particles, name)
@@ -58,15 +58,15 @@ def restore(sim) -> list[str]:
         else:
             setattr(sim.particles, name, np.array(arr, dtype=current.dtype))
     sim.scheme.prepare(sim.particles)  # cell lists, neighbour lists, work arrays
-    sim._setup_dt()
+    sim.setup_dt()
     sim.scheme.restore_state(state["scheme"])
     sim.scheme.restore_arrays(state.get("scheme_arrays", {}))
     for key in LOOP_KEYS:
         setattr(sim, key, state[key])
     sim.snapshots.index = state["snapshot_index"]
     sim.warnings = list(state.get("warnings", []))
-    sim._wall_before = float(state.get("wall_s", 0.0))
-    sim._stepping_before = float(state.get("stepping_s", 0.0))
+    sim.wall_s_before = float(state.get("wall_s", 0.0))
+    sim.stepping_s_before = float(state.get("stepping_s", 0.0))
     sim.checkpoint_path = path
     if sim.checkpoint_schedule.every > 0:  # the interval may only be read now
         sim.next_checkpoint = sim.checkpoint_schedule.after(sim.t)

@@ -40,7 +40,6 @@ from typing import Any, Callable
 import numpy as np
 
 from .. import _jit
-from .._version import __version__
 from ..cases.base import Case
 from ..config import CaseError
 from ..io.atomic import atomic_write_json, atomic_write_text
@@ -52,6 +51,7 @@ from . import checkpoints
 from .guard import describe_divergence, find_divergence, write_last_good
 from .replay import locate_divergence, save_state
 from .schedules import CheckpointSchedule
+from .summary import run_summary
 from .setup import check_initial_particles, check_settings, choose_time_step
 from .signals import SignalFlag
 from .snapshots import SnapshotWriter
@@ -105,10 +105,10 @@ class Simulation:
         self.checkpoint_index = 0
         self.checkpoint_path: Path | None = None
         self.last_good_path: Path | None = None
-        self._resume_from: tuple | None = None  # (path, arrays, state) when resuming
+        self.resume_from: tuple | None = None  # (path, arrays, state) when resuming
         self._signals = SignalFlag(lambda: self.checkpoint_path)
-        self._wall_before = 0.0  # wall time of the earlier sessions of a resumed run
-        self._stepping_before = 0.0
+        self.wall_s_before = 0.0  # wall time of the earlier sessions of a resumed run
+        self.stepping_s_before = 0.0
         self.snapshots = SnapshotWriter(self.run_dir, self.outputs, self._writing)
         self.checkpoint_schedule = CheckpointSchedule.of(case.params.get("output.checkpoint_every", 0.0), case.t_end)
         self.dt_fixed = 0.0  # the fixed time step (0: the scheme's adaptive step)
@@ -119,7 +119,7 @@ class Simulation:
         self.next_checkpoint = self.checkpoint_schedule.first()
         self.anchor_t, self.anchor_steps = 0.0, 0  # the last event and the fixed steps since (see the module)
         self.chunk = 16  # steps per compiled call (the first call includes loading the kernels)
-        self._wall0 = self._stepping_wall0 = time.perf_counter()
+        self.wall_start = self.stepping_start = time.perf_counter()
         self.summary: dict[str, Any] = {}
 
     def warn(self, message: str) -> None:
@@ -128,15 +128,15 @@ class Simulation:
 
     def run(self) -> Result:
         case = self.case
-        resuming = self._resume_from is not None
-        self._wall0 = self._stepping_wall0 = time.perf_counter()
+        resuming = self.resume_from is not None
+        self.wall_start = self.stepping_start = time.perf_counter()
         # set-up, all before the run folder is touched: bad input stops here (exit 2)
         if resuming:
             found = checkpoints.restore(self)
         else:
             with np.errstate(all="ignore"):  # degenerate values are reported by the checks below
                 self.scheme.prepare(self.particles)
-                found = self._setup_dt() + check_settings(case, self.dt_limit, self.dt_fixed)
+                found = self.setup_dt() + check_settings(case, self.dt_limit, self.dt_fixed)
                 self._check_initial_state()
         created = not self.run_dir.exists()
         prepare_run_dir(self.run_dir)
@@ -163,7 +163,7 @@ class Simulation:
                 shutil.rmtree(self.run_dir, ignore_errors=True)  # nothing of this run is worth keeping
             raise
         bar = self._progress_bar()
-        self._stepping_wall0 = time.perf_counter()
+        self.stepping_start = time.perf_counter()
         try:
             with self._signals:
                 self._loop(bar)
@@ -209,7 +209,7 @@ class Simulation:
                 since_save += 1
             t_prev = self.t
             tick = time.perf_counter()
-            steps, reached = self._advance(t_stop)
+            steps, reached = self.advance(t_stop)
             elapsed = time.perf_counter() - tick
             if not first and elapsed > 0 and save_cost > 1e-3:
                 save_every = max(1, min(1000, math.ceil(save_cost / (0.02 * elapsed))))
@@ -251,7 +251,7 @@ class Simulation:
                     self.next_output = min(case.output_every * self.n_out, t_end)
             self._maybe_checkpoint()
 
-    def _advance(self, t_stop: float) -> tuple[int, bool]:
+    def advance(self, t_stop: float) -> tuple[int, bool]:
         """One compiled call towards ``t_stop``; returns (steps taken, t_stop reached)."""
         p, scheme = self.particles, self.scheme
         if self.dt_fixed > 0:
@@ -297,29 +297,7 @@ class Simulation:
             with self._writing(self.run_dir / "probes"):
                 with np.errstate(all="ignore"):  # an undefined metric (0/0) is written as null
                     metrics = self.case.definition.finish(self)
-        now = time.perf_counter()
-        self.summary = {
-            "case": self.case.name,
-            "sphlab_version": __version__,
-            "particles": self.particles.counts(),
-            "steps": self.steps,
-            "t_end": self.t,
-            "wall_s": self._wall_before + (now - self._wall0),
-            "stepping_s": self._stepping_before + (now - self._stepping_wall0),
-            "first_call_s": self.compile_s,
-            "status": self.status,
-            "dt": self.scheme.dt_used(),
-            "dt_stability_limit": self.dt_limit,
-            "info": self.case.info,
-            "warnings": self.warnings,
-            "metrics": metrics,
-        }
-        if not ok:
-            self.summary["message"] = self.message
-        if self.status == "interrupted" and self.checkpoint_path is not None:
-            self.summary["checkpoint"] = str(self.checkpoint_path)
-        if self.status == "diverged" and self.last_good_path is not None:
-            self.summary["last_good"] = str(self.last_good_path)
+        self.summary = run_summary(self, metrics)
         with self._writing(self.run_dir / "summary.json"):
             atomic_write_json(self.run_dir / "summary.json", self.summary)
         if ok:  # the outputs beyond the run's own files (figures, report...)
@@ -332,7 +310,7 @@ class Simulation:
         except (WriteError, OSError):
             pass
 
-    def _setup_dt(self) -> list[str]:
+    def setup_dt(self) -> list[str]:
         """Set the scheme's time step; return warnings (not yet logged)."""
         self.dt_limit, self.dt_fixed, found = choose_time_step(self.case, self.scheme)
         return found
@@ -373,7 +351,7 @@ class Simulation:
         if not self.checkpoint_schedule.due(self.t, self.next_checkpoint):
             return
         self.next_checkpoint = self.checkpoint_schedule.after(self.t)
-        if self.checkpoint_schedule.wanted(time.perf_counter() - self._wall0):
+        if self.checkpoint_schedule.wanted(time.perf_counter() - self.wall_start):
             self.write_checkpoint()
 
     def _interrupt(self) -> None:
@@ -393,7 +371,7 @@ class Simulation:
         folder cannot be resumed (:func:`~sphlab.simulation.resume.checkpoint_to_resume`)."""
         case, found = checkpoint_to_resume(Path(run_dir))
         sim = cls(case, run_dir, progress=progress, log=log, outputs=outputs(case) if outputs else None)
-        sim._resume_from = found
+        sim.resume_from = found
         return sim
 
     def _progress_bar(self):

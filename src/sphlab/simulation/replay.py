@@ -48,7 +48,7 @@ def locate_divergence(sim, before: dict, exc: Diverged, t_stop: float) -> tuple[
     try:
         for _ in range(n):
             prev = save_state(sim)
-            steps, _ = sim._advance(t_stop)
+            steps, _ = sim.advance(t_stop)
             sim.steps += steps
             try:
                 sim.check_state()
