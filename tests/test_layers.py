@@ -75,3 +75,19 @@ def test_nothing_below_the_time_loop_imports_post_processing():
     assert "sphlab.simulation" in lower and "sphlab.cases.dambreak.case" in lower
     reaching_up = {m: sorted(t for t in graph[m] if upper(t) or t.endswith(".figures")) for m in lower}
     assert {m: t for m, t in reaching_up.items() if t} == {}
+
+
+def test_case_definitions_keep_no_run_state(tmp_path):
+    """One definition serves every run of its case (several at once in a sweep's worker): a run
+    keeps its per-run values itself (``sim.case_state``, ``sim.probe_data``), so a definition has
+    no attributes of its own after runs of every case."""
+    import sphlab
+    from sphlab.cases import CASES
+    tiny = {"plate": {"geometry.np": 8, "time.t_end": 0.005},
+            "tank": {"geometry.np": 8, "time.t_end": 0.02},
+            "dambreak": {"geometry.dx": 0.0114, "geometry.tank_length": 0.3, "time.t_end": 0.005}}
+    for name, overrides in tiny.items():
+        overrides = {**overrides, "output.plots": False, "output.vtk": False}
+        result = sphlab.run(sphlab.load_case(name, overrides=overrides), out=tmp_path / name)
+        assert result.summary["status"] == "ok"
+    assert {name: vars(definition) for name, definition in CASES.items()} == {name: {} for name in CASES}

@@ -111,7 +111,9 @@ class CaseDefinition:
 
     # hooks called by the simulation -------------------------------------------------------
     def on_start(self, sim) -> None:
-        """Prepare probes (called once, before the first step)."""
+        """Prepare probes (called once, before the first step). Per-run values go into
+        ``sim.case_state`` or ``sim.probe_data``, never on the definition: one definition serves
+        every run of its case, also several at once in one process."""
 
     def probe(self, sim) -> None:
         """Sample probes (called at every probe time)."""

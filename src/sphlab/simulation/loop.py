@@ -98,6 +98,7 @@ class Simulation:
         self.steps = 0
         self.status = "ok"
         self.probe_data: dict[str, list] = {}
+        self.case_state: dict[str, Any] = {}  # the case's per-run values (its probes' references)
         self.warnings: list[str] = []
         self.message = ""
         self.compile_s = 0.0

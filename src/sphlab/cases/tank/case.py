@@ -115,9 +115,8 @@ class TankCase(CaseDefinition):
         p = sim.particles
         fluid = p.kind == FLUID
         y = p.x[fluid, 1]
-        self.x_initial = p.x[fluid].copy()
-        self.bottom = np.isclose(y, y.min())
-        self.top = np.isclose(y, y.max())
+        # per-run values, kept by the run (never on this module's CASE, which every run shares)
+        sim.case_state.update(x_initial=p.x[fluid].copy(), bottom=np.isclose(y, y.min()), top=np.isclose(y, y.max()))
         sim.probe_data = {"t": [], "pressure_l2_rel_error": [], "bottom_pressure_rel_error": [],
                           "kinetic_energy": [], "max_speed": []}
 
@@ -128,11 +127,12 @@ class TankCase(CaseDefinition):
         pressure = sim.scheme.physical_pressure(p)[fluid]
         p_h = self.exact_pressure(sim, x[:, 1])
         scale = sim.scheme.params.rho0 * params["physics.gravity"] * params["geometry.depth"]
+        bottom = sim.case_state["bottom"]
         d = sim.probe_data
         d["t"].append(sim.t)
         d["pressure_l2_rel_error"].append(float(np.sqrt(np.mean((pressure - p_h) ** 2)) / scale))
         d["bottom_pressure_rel_error"].append(
-            float(abs(pressure[self.bottom].mean() - p_h[self.bottom].mean()) / p_h[self.bottom].mean()))
+            float(abs(pressure[bottom].mean() - p_h[bottom].mean()) / p_h[bottom].mean()))
         speed2 = np.sum(p.v[fluid] ** 2, axis=1)
         d["kinetic_energy"].append(float(0.5 * np.sum(p.m[fluid] * speed2)))
         d["max_speed"].append(float(np.sqrt(speed2.max())))
@@ -151,13 +151,14 @@ class TankCase(CaseDefinition):
         fluid = p.kind == FLUID
         x = p.x[fluid]
         dx = sim.case.info["dx"]
+        x_initial, top = sim.case_state["x_initial"], sim.case_state["top"]
         return {
             "pressure_l2_rel_error": float(d["pressure_l2_rel_error"][window].mean()),
             "bottom_pressure_rel_error": float(d["bottom_pressure_rel_error"][window].mean()),
-            "max_displacement": float(np.max(np.linalg.norm(x - self.x_initial, axis=1))),
-            "max_displacement_dx": float(np.max(np.linalg.norm(x - self.x_initial, axis=1)) / dx),
+            "max_displacement": float(np.max(np.linalg.norm(x - x_initial, axis=1))),
+            "max_displacement_dx": float(np.max(np.linalg.norm(x - x_initial, axis=1)) / dx),
             "max_speed": float(np.sqrt(np.max(np.sum(p.v[fluid] ** 2, axis=1)))),
-            "free_surface_drop": float(np.mean(self.x_initial[self.top, 1] - x[self.top, 1])),
+            "free_surface_drop": float(np.mean(x_initial[top, 1] - x[top, 1])),
             "metric_window_s": METRIC_WINDOW,
         }
 
