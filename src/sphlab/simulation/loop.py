@@ -49,7 +49,7 @@ from .errors import Diverged, Interrupted, WriteError, signal_name, writing
 from .resume import checkpoint_to_resume, progress_bar
 from . import checkpoints
 from .guard import describe_divergence, find_divergence, write_last_good
-from .replay import locate_divergence, save_state
+from .replay import StateCopies, locate_divergence
 from .schedules import CheckpointSchedule
 from .summary import run_summary
 from .setup import check_initial_particles, check_settings, choose_time_step
@@ -189,68 +189,75 @@ class Simulation:
         return Result(self.run_dir, self.summary, case)
 
     def _loop(self, bar) -> None:
-        case = self.case
-        t_end = case.t_end
-        probe_every = case.definition.probe_every
+        """The paper's flowchart: until the end time, advance in compiled calls to the next event
+        (a snapshot, a probe, the end), check the state after each call, and at an event write
+        what is due; a checkpoint when one is due; a signal stops the run with one."""
+        copies = StateCopies()  # the state before the calls, for the divergence report
         first = True
-        good, save_every, since_save = None, 1, 0
         while True:
             if self._signals.pending is not None:
                 self._interrupt()
-            if self.t >= t_end or self.scheme.finished:
+            if self.t >= self.case.t_end or self.scheme.finished:
                 break
-            t_stop = min(self.next_output, self.next_probe, t_end)
-            # a copy of the state before the call (for the divergence report): before every call
-            # while that costs under 1 ms or ~2 % of the stepping, else before every few calls
-            if good is None or since_save + 1 >= save_every:
-                tick = time.perf_counter()
-                good, since_save = save_state(self), 0
-                save_cost = time.perf_counter() - tick
-            else:
-                since_save += 1
-            t_prev = self.t
-            tick = time.perf_counter()
+            t_stop = min(self.next_output, self.next_probe, self.case.t_end)
+            copies.before_call(self)
+            t_prev, tick = self.t, time.perf_counter()
             steps, reached = self.advance(t_stop)
             elapsed = time.perf_counter() - tick
-            if not first and elapsed > 0 and save_cost > 1e-3:
-                save_every = max(1, min(1000, math.ceil(save_cost / (0.02 * elapsed))))
-            if first:
-                self.compile_s = elapsed
-                self.snapshots.start()  # the kernels are loaded: the output work may start
-            # aim at ~0.2 s of work per call so that the bar moves and a signal is handled promptly
-            if steps > 0 and elapsed > 0 and not first:
-                self.chunk = int(min(max(steps * CHUNK_WALL_S / elapsed, 1), 1_000_000))
-            elif first:
-                self.chunk = 256
+            copies.after_call(elapsed, first)
+            self._size_calls(steps, elapsed, first)
             first = False
             if bar is not None:
                 bar.update(self.t - t_prev)
                 bar.set_postfix_str(f"steps {self.steps + steps}", refresh=False)
             self.steps += steps
-            try:
-                self.check_state()
-            except Diverged as exc:
-                if since_save == 0:  # saved just before this call: replay it step by step
-                    exc, good = locate_divergence(self, good, exc, t_stop)
-                self.last_good_path = write_last_good(self.run_dir, good)
-                kept = (f" The last good state (step {good['steps']}, t = {good['t']:.6g} s) is kept in "
-                        f"{self.last_good_path}." if self.last_good_path else "")
-                raise Diverged(self._describe(exc.what, exc.where, good["arrays"]) + kept,
-                               what=exc.what, where=exc.where, step=self.steps, t=self.t) from None
+            self._check_after_call(copies, t_stop)
             if self.scheme.finished:
                 break
             if reached:
-                self.t = t_stop
-                self.anchor_t, self.anchor_steps = t_stop, 0
-                if t_stop == self.next_probe:
-                    self._probe()
-                    self.next_probe += probe_every
-                if t_stop == self.next_output or t_stop == t_end:
-                    if t_stop < t_end:
-                        self.snapshots.write(self.particles, self.scheme, self.t, self.steps)
-                    self.n_out += 1
-                    self.next_output = min(case.output_every * self.n_out, t_end)
+                self._at_event(t_stop)
             self._maybe_checkpoint()
+
+    def _size_calls(self, steps: int, elapsed: float, first: bool) -> None:
+        """Aim at ~0.2 s of work per call, so that the bar moves and a signal is handled promptly.
+        The first call loads (or compiles) the kernels: its time is the first-call time, and the
+        output work waits for it to return."""
+        if first:
+            self.compile_s = elapsed
+            self.snapshots.start()
+            self.chunk = 256
+        elif steps > 0 and elapsed > 0:
+            self.chunk = int(min(max(steps * CHUNK_WALL_S / elapsed, 1), 1_000_000))
+
+    def _check_after_call(self, copies: "StateCopies", t_stop: float) -> None:
+        """Stop a diverged run with the first step that failed (the call is replayed from the copy
+        of the state before it) and keep the last good state."""
+        try:
+            self.check_state()
+        except Diverged as exc:
+            good = copies.good
+            if copies.just_before_the_call:  # replay the call step by step
+                exc, good = locate_divergence(self, good, exc, t_stop)
+            self.last_good_path = write_last_good(self.run_dir, good)
+            kept = (f" The last good state (step {good['steps']}, t = {good['t']:.6g} s) is kept in "
+                    f"{self.last_good_path}." if self.last_good_path else "")
+            raise Diverged(self._describe(exc.what, exc.where, good["arrays"]) + kept,
+                           what=exc.what, where=exc.where, step=self.steps, t=self.t) from None
+
+    def _at_event(self, t_stop: float) -> None:
+        """The time reached an event exactly: a probe, a snapshot (the final one is written at
+        the end), the next output time."""
+        case = self.case
+        self.t = t_stop
+        self.anchor_t, self.anchor_steps = t_stop, 0
+        if t_stop == self.next_probe:
+            self._probe()
+            self.next_probe += case.definition.probe_every
+        if t_stop == self.next_output or t_stop == case.t_end:
+            if t_stop < case.t_end:
+                self.snapshots.write(self.particles, self.scheme, self.t, self.steps)
+            self.n_out += 1
+            self.next_output = min(case.output_every * self.n_out, case.t_end)
 
     def advance(self, t_stop: float) -> tuple[int, bool]:
         """One compiled call towards ``t_stop``; returns (steps taken, t_stop reached)."""

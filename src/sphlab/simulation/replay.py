@@ -5,6 +5,8 @@ whatever the call size) to find the first step that fails, and the state just be
 
 from __future__ import annotations
 
+import math
+import time
 from typing import Any
 
 import numpy as np
@@ -59,3 +61,31 @@ def locate_divergence(sim, before: dict, exc: Diverged, t_stop: float) -> tuple[
     restore_state(sim, failed)  # the replay did not fail (it should): report the call as it was
     return exc, before
 
+
+
+class StateCopies:
+    """Copies of the state before the compiled calls (for the divergence report): before every
+    call while a copy costs under 1 ms or ~2 % of the stepping, else before every few calls."""
+
+    def __init__(self):
+        self.good: dict[str, Any] | None = None  # the latest copy
+        self.every = 1  # calls between copies
+        self.since = 0  # calls since the latest copy
+        self.cost = 0.0  # seconds the latest copy took
+
+    def before_call(self, sim) -> None:
+        if self.good is None or self.since + 1 >= self.every:
+            tick = time.perf_counter()
+            self.good, self.since = save_state(sim), 0
+            self.cost = time.perf_counter() - tick
+        else:
+            self.since += 1
+
+    def after_call(self, elapsed: float, first: bool) -> None:
+        if not first and elapsed > 0 and self.cost > 1e-3:
+            self.every = max(1, min(1000, math.ceil(self.cost / (0.02 * elapsed))))
+
+    @property
+    def just_before_the_call(self) -> bool:
+        """The latest copy was taken just before the latest call (it can be replayed)."""
+        return self.since == 0
