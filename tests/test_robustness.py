@@ -251,7 +251,7 @@ def test_checkpoints_leave_the_solution_alone_and_fixed_steps_resume_exactly(tmp
     import sphlab.simulation.loop as simulation  # the time loop's module (its call size)
     plain = tmp_path / "plain"
     assert run_cli(["run", *TINY_PLATE, "-o", plain], capsys)[0] == 0
-    monkeypatch.setattr(simulation, "CHUNK_WALL_S", 1e-9)  # every call: one step
+    monkeypatch.setattr(simulation, "CALL_WALL_S", 1e-9)  # every call: one step
     small = tmp_path / "small"
     assert run_cli(["run", *TINY_PLATE, "--set", "output.checkpoint_every=0.0001", "-o", small], capsys)[0] == 0
     assert len(list_checkpoints(small)) == 2

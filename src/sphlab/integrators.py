@@ -47,34 +47,34 @@ def stable_step(v, acc, kind, prm, mu):
 
 
 @jit(parallel=True)
-def drift_kick(x, v, rho, e, x0, v0, rho0, e0, acc, drho, de, fluid, n_fluid, dt_x, dt_v, use_new_v):
-    """x = x0 + dt_x v (v new if use_new_v else v0), v = v0 + dt_v a, rho = rho0 + dt_v drho: the
+def drift_kick(x, v, rho, e, x_start, v_start, rho_start, e_start, acc, drho, de, fluid, n_fluid, dt_x, dt_v, use_new_v):
+    """x = x_start + dt_x v (v new if use_new_v else v_start), v = v_start + dt_v a, rho = rho_start + dt_v drho: the
     paper's explicit Euler (section 3.4) with use_new_v False, symplectic Euler (kick then drift;
     Leimkuhler & Reich 2004) with use_new_v True, and the predictor of Monaghan (2005)."""
     for i in prange(n_fluid):
         a = fluid[i]
-        v[a, 0] = v0[a, 0] + dt_v * acc[a, 0]
-        v[a, 1] = v0[a, 1] + dt_v * acc[a, 1]
+        v[a, 0] = v_start[a, 0] + dt_v * acc[a, 0]
+        v[a, 1] = v_start[a, 1] + dt_v * acc[a, 1]
         if use_new_v:
-            x[a, 0] = x0[a, 0] + dt_x * v[a, 0]
-            x[a, 1] = x0[a, 1] + dt_x * v[a, 1]
+            x[a, 0] = x_start[a, 0] + dt_x * v[a, 0]
+            x[a, 1] = x_start[a, 1] + dt_x * v[a, 1]
         else:
-            x[a, 0] = x0[a, 0] + dt_x * v0[a, 0]
-            x[a, 1] = x0[a, 1] + dt_x * v0[a, 1]
-        rho[a] = rho0[a] + dt_v * drho[a]
-        e[a] = e0[a] + dt_v * de[a]
+            x[a, 0] = x_start[a, 0] + dt_x * v_start[a, 0]
+            x[a, 1] = x_start[a, 1] + dt_x * v_start[a, 1]
+        rho[a] = rho_start[a] + dt_v * drho[a]
+        e[a] = e_start[a] + dt_v * de[a]
 
 
 @jit(parallel=True)
-def symplectic_corrector(x, v, rho, e, x0, v0, rho0, e0, acc, drho, de, fluid, n_fluid, dt):
+def symplectic_corrector(x, v, rho, e, x_start, v_start, rho_start, e_start, acc, drho, de, fluid, n_fluid, dt):
     """Corrector of the symplectic position-Verlet scheme (Monaghan 2005; DualSPHysics):
-    v = v0 + dt a, x = x0 + dt (v0 + v)/2, rho = rho0 (2 - eps)/(2 + eps), eps = -drho/rho dt."""
+    v = v_start + dt a, x = x_start + dt (v_start + v)/2, rho = rho_start (2 - eps)/(2 + eps), eps = -drho/rho dt."""
     for i in prange(n_fluid):
         a = fluid[i]
-        v[a, 0] = v0[a, 0] + dt * acc[a, 0]
-        v[a, 1] = v0[a, 1] + dt * acc[a, 1]
-        x[a, 0] = x0[a, 0] + 0.5 * dt * (v0[a, 0] + v[a, 0])
-        x[a, 1] = x0[a, 1] + 0.5 * dt * (v0[a, 1] + v[a, 1])
+        v[a, 0] = v_start[a, 0] + dt * acc[a, 0]
+        v[a, 1] = v_start[a, 1] + dt * acc[a, 1]
+        x[a, 0] = x_start[a, 0] + 0.5 * dt * (v_start[a, 0] + v[a, 0])
+        x[a, 1] = x_start[a, 1] + 0.5 * dt * (v_start[a, 1] + v[a, 1])
         eps = -drho[a] / rho[a] * dt
-        rho[a] = rho0[a] * (2.0 - eps) / (2.0 + eps)
-        e[a] = e0[a] + dt * de[a]
+        rho[a] = rho_start[a] * (2.0 - eps) / (2.0 + eps)
+        e[a] = e_start[a] + dt * de[a]

@@ -66,9 +66,9 @@ def neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, only_kind,
     for dj in range(-REACH, REACH + 1):
         lo, hi = block_row(cell_start, cell[a], nx, dj)
         for b in range(lo, hi):
-            r0 = xa0 - x[b, 0]
-            r1 = xa1 - x[b, 1]
-            r2 = r0 * r0 + r1 * r1
+            rx = xa0 - x[b, 0]
+            ry = xa1 - x[b, 1]
+            r2 = rx * rx + ry * ry
             keep = (r2 < support2) & ((r2 != 0.0) | with_self)
             keep = keep & ((only_kind < 0) | (kind[b] == only_kind)) & (kind[b] != skip_kind)
             near[count] = b
@@ -127,7 +127,7 @@ class SortedState(NamedTuple):
     """The particles inside a compiled call, physically ordered by (cell, index): the loops read
     neighbours as contiguous runs of memory. ``index`` is each particle's row in the
     :class:`~sphlab.particles.Particles` arrays (which stay in that order outside the calls);
-    ``cell`` its cell. ``x0 .. e0`` hold the state at the start of a step (two-stage updates);
+    ``cell`` its cell. ``x_start .. e_start`` hold the state at the start of a step (two-stage updates);
     ``acc, drho, de`` the latest rates."""
 
     x: np.ndarray
@@ -136,10 +136,10 @@ class SortedState(NamedTuple):
     e: np.ndarray
     p: np.ndarray
     m: np.ndarray
-    x0: np.ndarray
-    v0: np.ndarray
-    rho0: np.ndarray
-    e0: np.ndarray
+    x_start: np.ndarray
+    v_start: np.ndarray
+    rho_start: np.ndarray
+    e_start: np.ndarray
     acc: np.ndarray
     drho: np.ndarray
     de: np.ndarray
@@ -247,8 +247,8 @@ def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell
 
 
 @jit(parallel=True)
-def gather_state(perm, cell_of, x, v, rho, e, p, m, x0, v0, rho0, e0, acc, drho, de, kind, index,
-                 free_surface, to_x, to_v, to_rho, to_e, to_p, to_m, to_x0, to_v0, to_rho0, to_e0, to_acc,
+def gather_state(perm, cell_of, x, v, rho, e, p, m, x_start, v_start, rho_start, e_start, acc, drho, de, kind, index,
+                 free_surface, to_x, to_v, to_rho, to_e, to_p, to_m, to_x_start, to_v_start, to_rho_start, to_e_start, to_acc,
                  to_drho, to_de, to_kind, to_index, to_free_surface, to_cell, p_rho2, volume, prm, clamp,
                  reset_walls):
     """Permute the state into cell order (``d*`` = ``src[perm]``), with the equation of state
@@ -261,8 +261,8 @@ def gather_state(perm, cell_of, x, v, rho, e, p, m, x0, v0, rho0, e0, acc, drho,
         for d in range(x.shape[1]):
             to_x[k, d] = x[a, d]
             to_v[k, d] = v[a, d]
-            to_x0[k, d] = x0[a, d]
-            to_v0[k, d] = v0[a, d]
+            to_x_start[k, d] = x_start[a, d]
+            to_v_start[k, d] = v_start[a, d]
             to_acc[k, d] = acc[a, d]
         rho_k = rho[a]
         p_k = p[a]
@@ -278,8 +278,8 @@ def gather_state(perm, cell_of, x, v, rho, e, p, m, x0, v0, rho0, e0, acc, drho,
         to_p[k] = p_k
         to_e[k] = e[a]
         to_m[k] = m[a]
-        to_rho0[k] = rho0[a]
-        to_e0[k] = e0[a]
+        to_rho_start[k] = rho_start[a]
+        to_e_start[k] = e_start[a]
         to_drho[k] = drho[a]
         to_de[k] = de[a]
         to_kind[k] = ka
@@ -310,12 +310,12 @@ def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, kernel, prm, wa
         sum_rgw = 0.0
         for k in range(count):
             b = row[k]
-            r0 = xa0 - x[b, 0]
-            r1 = xa1 - x[b, 1]
-            wab = kernel_w(kernel, np.sqrt(r0 * r0 + r1 * r1), h)
+            rx = xa0 - x[b, 0]
+            ry = xa1 - x[b, 1]
+            wab = kernel_w(kernel, np.sqrt(rx * rx + ry * ry), h)
             sum_w += wab
             sum_pw += p[b] * wab
-            sum_rgw += rho[b] * (prm.gx * r0 + prm.gy * r1) * wab
+            sum_rgw += rho[b] * (prm.gx * rx + prm.gy * ry) * wab
         p_a = adami_wall_pressure(sum_pw, sum_rgw, sum_w)
         rho_a = tait_density(p_a, prm.rho0, prm.b, prm.gamma)
         p[a] = p_a
@@ -348,21 +348,21 @@ def fluid_moments_pass(x, rho, m, kind, cell, cell_start, nx, kernel, prm, fluid
         m11 = 0.0
         for k in range(count):
             b = row[k]
-            r0 = xa0 - x[b, 0]
-            r1 = xa1 - x[b, 1]
-            r = np.sqrt(r0 * r0 + r1 * r1)
+            rx = xa0 - x[b, 0]
+            ry = xa1 - x[b, 1]
+            r = np.sqrt(rx * rx + ry * ry)
             wab = kernel_w(kernel, r, h)
             vb = m[b] / rho[b]
             f = kernel_dwdr(kernel, r, h) / max(r, 1e-12 * h)
-            gw0 = f * r0
-            gw1 = f * r1
-            div -= vb * (r0 * gw0 + r1 * gw1)  # div r = sum_b V_b (x_b - x_a) . grad_w_ab
+            gw0 = f * rx
+            gw1 = f * ry
+            div -= vb * (rx * gw0 + ry * gw1)  # div r = sum_b V_b (x_b - x_a) . grad_w_ab
             sum_w += vb * wab
             sum_mw += m[b] * wab
-            m00 -= vb * gw0 * r0  # M_ij = sum_b V_b d_i W_ab (x_b - x_a)_j
-            m01 -= vb * gw0 * r1
-            m10 -= vb * gw1 * r0
-            m11 -= vb * gw1 * r1
+            m00 -= vb * gw0 * rx  # M_ij = sum_b V_b d_i W_ab (x_b - x_a)_j
+            m01 -= vb * gw0 * ry
+            m10 -= vb * gw1 * rx
+            m11 -= vb * gw1 * ry
         div_r[a] = div
         shepard[a] = sum_w
         rho_cspm[a] = sum_mw / sum_w
@@ -384,7 +384,7 @@ def near_planes(x, a, planes, distance):
 
 
 @jit(parallel=True)
-def apply_fluid_moments(x, rho, rho0, p, m, free_surface, div_r, rho_cspm, planes, prm, fluid_list, n_fluid,
+def apply_fluid_moments(x, rho, rho_start, p, m, free_surface, div_r, rho_cspm, planes, prm, fluid_list, n_fluid,
                         p_rho2, volume):
     """Use the fluid sums: CSPM density (Chen et al. 1999, eq. 12) and its Tait pressure, the
     free-surface flag and the paper's zero pressure there, no tension if asked. Particles within
@@ -392,13 +392,13 @@ def apply_fluid_moments(x, rho, rho0, p, m, free_surface, div_r, rho_cspm, plane
     truncated by the wall, not by the surface.
 
     The CSPM density replaces the density of the state it is evaluated at. In a two-stage step
-    (evaluated at mid-step) the start-of-step density ``rho0``, from which the corrector
+    (evaluated at mid-step) the start-of-step density ``rho_start``, from which the corrector
     integrates, is shifted by the same correction, so that the correction reaches the density
-    the step ends with (a one-stage step copies rho0 after the evaluation: no effect there)."""
+    the step ends with (a one-stage step copies rho_start after the evaluation: no effect there)."""
     for i in prange(n_fluid):
         a = fluid_list[i]
         if prm.cspm_density:
-            rho0[a] += rho_cspm[a] - rho[a]
+            rho_start[a] += rho_cspm[a] - rho[a]
             rho[a] = rho_cspm[a]
             p[a] = tait_pressure(rho[a], prm.rho0, prm.b, prm.gamma)
         fs = div_r[a] < prm.free_surface_threshold and not near_planes(x, a, planes, prm.support_radius)
@@ -442,11 +442,11 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
             count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, WALL, -1, False, row)
             for k in range(count):
                 b = row[k]
-                r0 = xa0 - x[b, 0]
-                r1 = xa1 - x[b, 1]
-                f_lj = lennard_jones_ab(np.sqrt(r0 * r0 + r1 * r1), prm.lj_d, prm.lj_r0)
-                acc0 += f_lj * r0
-                acc1 += f_lj * r1
+                rx = xa0 - x[b, 0]
+                ry = xa1 - x[b, 1]
+                f_lj = lennard_jones_ab(np.sqrt(rx * rx + ry * ry), prm.lj_d, prm.lj_r0)
+                acc0 += f_lj * rx
+                acc1 += f_lj * ry
         count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, -1,
                                       WALL if lj_walls else -1, False, row)
         drho_a = 0.0
@@ -455,26 +455,26 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
         gp1 = 0.0
         for k in range(count):
             b = row[k]
-            r0 = xa0 - x[b, 0]
-            r1 = xa1 - x[b, 1]
-            r2 = r0 * r0 + r1 * r1
+            rx = xa0 - x[b, 0]
+            ry = xa1 - x[b, 1]
+            r2 = rx * rx + ry * ry
             r = np.sqrt(r2)
             f = kernel_dwdr(kernel, r, h) / r
-            gw0 = f * r0  # grad_w_ab
-            gw1 = f * r1
-            v0 = va0 - v[b, 0]  # v_ab
-            v1 = va1 - v[b, 1]
+            gw0 = f * rx  # grad_w_ab
+            gw1 = f * ry
+            vx = va0 - v[b, 0]  # v_ab
+            vy = va1 - v[b, 1]
             m_b = m[b]
             rho_b = rho[b]
-            v_dot_gw = v0 * gw0 + v1 * gw1
+            v_dot_gw = vx * gw0 + vy * gw1
             inv_eta = inv_r2_eta2(r2, h)
             drho_a += continuity_ab(m_b, v_dot_gw)  # eq. (3)
             if (terms & TERM_DENSITY_DIFFUSION) != 0:
-                hydro = hydro_factor * (prm.gx * r0 + prm.gy * r1)
+                hydro = hydro_factor * (prm.gx * rx + prm.gy * ry)
                 fluid_b = 1.0 if kind[b] == FLUID else 0.0  # between fluid particles only
-                drho_a += fluid_b * density_diffusion_ab(rho_a, rho_b, volume[b], r0 * gw0 + r1 * gw1, inv_eta,
+                drho_a += fluid_b * density_diffusion_ab(rho_a, rho_b, volume[b], rx * gw0 + ry * gw1, inv_eta,
                                                          hydro, prm.delta, h, prm.c0)
-            pi_ab = monaghan_pi_ab(v0 * r0 + v1 * r1, inv_eta, h, prm.c0, 0.5 * (rho_a + rho_b),
+            pi_ab = monaghan_pi_ab(vx * rx + vy * ry, inv_eta, h, prm.c0, 0.5 * (rho_a + rho_b),
                                    prm.alpha, prm.beta)  # eq. (8)
             if use_cspm:
                 s_ab = m_b * pi_ab
@@ -485,9 +485,9 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
             acc0 -= s_ab * gw0
             acc1 -= s_ab * gw1
             if (terms & TERM_VISCOSITY) != 0:
-                k_visc = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, r0 * gw0 + r1 * gw1, inv_eta)
-                acc0 += k_visc * v0
-                acc1 += k_visc * v1
+                k_visc = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, rx * gw0 + ry * gw1, inv_eta)
+                acc0 += k_visc * vx
+                acc1 += k_visc * vy
             de_a += energy_rate_ab(m_b, pr_a, p_rho2[b], pi_ab, v_dot_gw)  # eq. (5)
         if use_cspm:  # CSPM pressure gradient: -M^{-1} sum_b V_b (p_b - p_a) grad_w_ab / rho_a
             acc0 -= (cspm_inv[a, 0] * gp0 + cspm_inv[a, 1] * gp1) / rho_a
@@ -508,9 +508,9 @@ def sort_into(src, dst, w, grid_origin, cell_size, nx, ny, prm, reset_walls=True
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     n_fluid, n_wall = sort_by_cell(src.x, src.kind, src.index, grid_origin, cell_size, nx, ny, adami, w.cell_of, w.cell_start, w.fluid_start,
                                    w.fill, w.perm, w.fluid_list, w.wall_list, w.most_in_cell)
-    gather_state(w.perm, w.cell_of, src.x, src.v, src.rho, src.e, src.p, src.m, src.x0, src.v0, src.rho0,
-                 src.e0, src.acc, src.drho, src.de, src.kind, src.index, src.free_surface,
-                 dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x0, dst.v0, dst.rho0, dst.e0, dst.acc,
+    gather_state(w.perm, w.cell_of, src.x, src.v, src.rho, src.e, src.p, src.m, src.x_start, src.v_start, src.rho_start,
+                 src.e_start, src.acc, src.drho, src.de, src.kind, src.index, src.free_surface,
+                 dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
                  dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
                  clamp, reset_walls)
     return n_fluid, n_wall
@@ -529,7 +529,7 @@ def evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes):
     if prm.fluid_pass:
         fluid_moments_pass(s.x, s.rho, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
-        apply_fluid_moments(s.x, s.rho, s.rho0, s.p, s.m, s.free_surface, w.div_r, w.rho_cspm, planes, prm,
+        apply_fluid_moments(s.x, s.rho, s.rho_start, s.p, s.m, s.free_surface, w.div_r, w.rho_cspm, planes, prm,
                             w.fluid_list, n_fluid, w.p_rho2, w.volume)
     rates_pass(s.x, s.v, s.rho, s.p, s.m, s.kind, s.cell, w.cell_start, nx, kernel, terms, prm, w.shepard,
                w.cspm_inv, w.p_rho2, w.volume, s.drho, s.acc, s.de, w.fluid_list, n_fluid, near)
@@ -546,7 +546,7 @@ def sort_particles_into(x, v, rho, e, p, m, kind, free_surface, acc, drho, de, d
                                    w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
                                    w.most_in_cell)
     gather_state(w.perm, w.cell_of, x, v, rho, e, p, m, x, v, rho, e, acc, drho, de, kind, w.identity, free_surface,
-                 dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x0, dst.v0, dst.rho0, dst.e0, dst.acc,
+                 dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
                  dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
                  clamp, reset_walls)
     return n_fluid, n_wall
@@ -579,15 +579,15 @@ def store(s, w, x, v, rho, e, p, kind, free_surface, acc, drho, de, div_r, prm):
 
 
 @jit(parallel=True)
-def copy_start_of_step(x, v, rho, e, x0, v0, rho0, e0, fluid_list, n_fluid):
-    """x0, v0, rho0, e0 = the state at the start of the step (fluid particles)."""
+def copy_start_of_step(x, v, rho, e, x_start, v_start, rho_start, e_start, fluid_list, n_fluid):
+    """x_start, v_start, rho_start, e_start = the state at the start of the step (fluid particles)."""
     for i in prange(n_fluid):
         a = fluid_list[i]
         for d in range(x.shape[1]):
-            x0[a, d] = x[a, d]
-            v0[a, d] = v[a, d]
-        rho0[a] = rho[a]
-        e0[a] = e[a]
+            x_start[a, d] = x[a, d]
+            v_start[a, d] = v[a, d]
+        rho_start[a] = rho[a]
+        e_start[a] = e[a]
 
 
 @jit()
@@ -623,22 +623,22 @@ def advance_fluid(x, v, rho, p, m, e, kind, free_surface, acc_out, drho_out, de_
             dt = stable_step(s.v, s.acc, s.kind, prm, prm.mu)
         dt = min(dt, t_stop - t)
         dt_min = min(dt_min, dt)
-        copy_start_of_step(s.x, s.v, s.rho, s.e, s.x0, s.v0, s.rho0, s.e0, w.fluid_list, n_fluid)
+        copy_start_of_step(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, w.fluid_list, n_fluid)
         if prm.integrator == 0:  # forward Euler: x += dt v^n, v += dt a^n
-            drift_kick(s.x, s.v, s.rho, s.e, s.x0, s.v0, s.rho0, s.e0, s.acc, s.drho, s.de, w.fluid_list,
+            drift_kick(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, s.acc, s.drho, s.de, w.fluid_list,
                        n_fluid, dt, dt, False)
         elif prm.integrator == 1:  # symplectic Euler: v += dt a^n, x += dt v^{n+1}
-            drift_kick(s.x, s.v, s.rho, s.e, s.x0, s.v0, s.rho0, s.e0, s.acc, s.drho, s.de, w.fluid_list,
+            drift_kick(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, s.acc, s.drho, s.de, w.fluid_list,
                        n_fluid, dt, dt, True)
         else:  # predictor to t + dt/2, rates there, corrector
-            drift_kick(s.x, s.v, s.rho, s.e, s.x0, s.v0, s.rho0, s.e0, s.acc, s.drho, s.de, w.fluid_list,
+            drift_kick(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, s.acc, s.drho, s.de, w.fluid_list,
                        n_fluid, 0.5 * dt, 0.5 * dt, False)
             if planes.shape[0] > 0:
                 reflect_off_planes(s.x, s.v, s.kind, planes, prm.restitution)
             n_fluid, n_wall = sort_into(s, s2, w, grid_origin, cell_size, nx, ny, prm)
             s, s2 = s2, s
             evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
-            symplectic_corrector(s.x, s.v, s.rho, s.e, s.x0, s.v0, s.rho0, s.e0, s.acc, s.drho, s.de,
+            symplectic_corrector(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, s.acc, s.drho, s.de,
                                  w.fluid_list, n_fluid, dt)
         if planes.shape[0] > 0:
             reflect_off_planes(s.x, s.v, s.kind, planes, prm.restitution)

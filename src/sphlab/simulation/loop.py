@@ -56,7 +56,7 @@ from .setup import check_initial_particles, check_settings, choose_time_step
 from .signals import SignalFlag
 from .snapshots import SnapshotWriter
 
-CHUNK_WALL_S = 0.2  # aim of the wall time of one compiled call
+CALL_WALL_S = 0.2  # aim of the wall time of one compiled call
 
 
 @dataclass
@@ -119,7 +119,7 @@ class Simulation:
         self.next_probe = case.definition.probe_every or math.inf
         self.next_checkpoint = self.checkpoint_schedule.first()
         self.anchor_t, self.anchor_steps = 0.0, 0  # the last event and the fixed steps since (see the module)
-        self.chunk = 16  # steps per compiled call (the first call includes loading the kernels)
+        self.steps_per_call = 16  # steps per compiled call (the first call includes loading the kernels)
         self.wall_start = self.stepping_start = time.perf_counter()
         self.summary: dict[str, Any] = {}
 
@@ -225,9 +225,9 @@ class Simulation:
         if first:
             self.compile_s = elapsed
             self.snapshots.start()
-            self.chunk = 256
+            self.steps_per_call = 256
         elif steps > 0 and elapsed > 0:
-            self.chunk = int(min(max(steps * CHUNK_WALL_S / elapsed, 1), 1_000_000))
+            self.steps_per_call = int(min(max(steps * CALL_WALL_S / elapsed, 1), 1_000_000))
 
     def _check_after_call(self, copies: "StateCopies", t_stop: float) -> None:
         """Stop a diverged run with the first step that failed (the call is replayed from the copy
@@ -267,7 +267,7 @@ class Simulation:
             span = t_stop - self.anchor_t
             full = max(int(math.floor(span / dt + 1e-9)), 0)  # whole steps from the last event
             t0 = self.anchor_t + self.anchor_steps * dt
-            k = min(self.chunk, full - self.anchor_steps)
+            k = min(self.steps_per_call, full - self.anchor_steps)
             if k > 0:
                 steps, _ = scheme.advance(p, t0, t0 + (k + 0.5) * dt, k)
                 steps = int(steps)
@@ -283,7 +283,7 @@ class Simulation:
                 steps = int(steps)
             self.t = t_stop
             return steps, True
-        steps, t = scheme.advance(p, self.t, t_stop, self.chunk)
+        steps, t = scheme.advance(p, self.t, t_stop, self.steps_per_call)
         steps = int(steps)
         self.t = float(t)
         reached = t_stop - self.t <= 1e-12

@@ -46,7 +46,7 @@ def locate_divergence(sim, before: dict, exc: Diverged, t_stop: float) -> tuple[
         return exc, before
     failed = save_state(sim)
     restore_state(sim, before)
-    chunk, sim.chunk = sim.chunk, 1
+    per_call, sim.steps_per_call = sim.steps_per_call, 1
     try:
         for _ in range(n):
             prev = save_state(sim)
@@ -57,7 +57,7 @@ def locate_divergence(sim, before: dict, exc: Diverged, t_stop: float) -> tuple[
             except Diverged as first:
                 return first, prev
     finally:
-        sim.chunk = chunk
+        sim.steps_per_call = per_call
     restore_state(sim, failed)  # the replay did not fail (it should): report the call as it was
     return exc, before
 
