@@ -91,3 +91,19 @@ def test_case_definitions_keep_no_run_state(tmp_path):
         result = sphlab.run(sphlab.load_case(name, overrides=overrides), out=tmp_path / name)
         assert result.summary["status"] == "ok"
     assert {name: vars(definition) for name, definition in CASES.items()} == {name: {} for name in CASES}
+
+
+def test_the_loop_and_the_schemes_make_every_attribute_in_init(tmp_path):
+    """Everything the time loop and a scheme hold is named in their ``__init__`` (a student reads
+    it there): a run adds no attribute to either."""
+    from sphlab.runner import simulation
+    from sphlab.cases import load_case
+    tiny = {"plate": {"geometry.np": 8, "time.t_end": 0.005},
+            "dambreak": {"geometry.dx": 0.0114, "geometry.tank_length": 0.3, "time.t_end": 0.005}}
+    for name, overrides in tiny.items():
+        sim = simulation(load_case(name, overrides={**overrides, "output.plots": False, "output.vtk": False}),
+                         tmp_path / name)
+        before = {"loop": set(vars(sim)), "scheme": set(vars(sim.scheme))}
+        sim.run()
+        after = {"loop": set(vars(sim)), "scheme": set(vars(sim.scheme))}
+        assert {k: after[k] - before[k] for k in after} == {"loop": set(), "scheme": set()}, name

@@ -41,3 +41,9 @@ def tait_pressure(rho, rho0, b, gamma):
 def tait_density(p, rho0, b, gamma):
     """rho = rho0 (1 + p/B)^(1/gamma): the Tait equation (paper eq. 19) solved for rho."""
     return rho0 * (1.0 + p / b) ** (1.0 / gamma)
+
+
+def pressure_from_modified(modified_pressure, rho0_g: float, depth_h: float, y):
+    """p = P + rho0 g (H - y): the pressure from the modified pressure P of paper eq. (15)
+    (``rho0_g`` = rho0 |g|, ``depth_h`` = H, the height of the free surface, ``y`` the heights)."""
+    return modified_pressure + rho0_g * (depth_h - y)

@@ -41,7 +41,7 @@ from ..particles import FLUID, VIRTUAL, WALL, Particles
 from ..physics.continuity import continuity_ab, density_diffusion_ab
 from ..physics.correction import invert_2x2
 from ..physics.energy import energy_rate_ab, inv_r2_eta2
-from ..physics.eos import tait_density, tait_pressure
+from ..physics.eos import pressure_from_modified, tait_density, tait_pressure
 from ..physics.momentum import pressure_ab
 from ..physics.viscosity import monaghan_pi_ab, morris_viscosity_ab
 from .base import Scheme
@@ -712,6 +712,25 @@ class WeaklyCompressible(Scheme):
     name = "weakly_compressible"
     finished = False
 
+    def __post_init__(self) -> None:
+        """The run-time state, made by :meth:`prepare` (once the particles are known) and
+        :meth:`set_dt`."""
+        self.grid: CellGrid | None = None
+        self.terms = 0  # the optional terms compiled in (terms_of)
+        self.state: SortedState | None = None  # the particles in cell order ...
+        self.state2: SortedState | None = None  # ... and the buffer they are sorted into
+        self.work: Work | None = None
+        self.drho: np.ndarray | None = None  # the rates of the latest evaluation, in the particles' order
+        self.acc: np.ndarray | None = None
+        self.de: np.ndarray | None = None
+        self.div_r: np.ndarray | None = None
+        self.rates_ready = False
+        self.threads: ThreadChooser | None = None
+        self.dt_min = np.inf
+        self.dt_last: float | None = None
+        self.n_steps_total = 0
+        self.dt_fixed = 0.0  # 0: the CFL step
+
     def prepare(self, particles: Particles) -> None:
         n = particles.n
         self.grid = CellGrid.for_box(self.domain[0], self.domain[1], self.kernel.radius(self.params.h),
@@ -814,7 +833,7 @@ class WeaklyCompressible(Scheme):
         if self.hydrostatic_offset is None:
             return particles.p
         rho0_g, height = self.hydrostatic_offset
-        return particles.p + rho0_g * (height - particles.x[:, 1])
+        return pressure_from_modified(particles.p, rho0_g, height, particles.x[:, 1])
 
     def detect_free_surface(self, particles: Particles) -> None:
         """Free-surface flags of the current state (div r below the threshold, Lee et al. 2008)."""

@@ -148,10 +148,11 @@ class HeatConduction(Scheme):
         return float(np.mean(np.diff(self.start)))
 
     # -- the scheme interface used by the simulation -------------------------------------------
-    finished = False  # set when steady state is reached
-    t_steady = None
-    max_rate = float("inf")
-    dt = float("nan")  # set by set_dt
+    def __post_init__(self) -> None:
+        self.dt = float("nan")  # set by set_dt
+        self.finished = False  # set when steady state is reached
+        self.t_steady: float | None = None
+        self.max_rate = float("inf")  # the largest |dT/dt| of the latest call
 
     def checkpoint_state(self) -> dict:
         return {"dt": self.dt, "max_rate": self.max_rate, "finished": self.finished, "t_steady": self.t_steady}
