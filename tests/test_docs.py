@@ -113,3 +113,39 @@ def test_the_own_case_example_runs_with_its_figures(tmp_path):
     assert any(name.startswith("animation.") for name in plots), plots
     report = (run_dir / "report.html").read_text(encoding="utf-8")
     assert report.count("<img") >= 2
+
+
+def test_every_name_of_the_code_tour_exists():
+    """docs/code_tour.md walks through the code by name: every ``sphlab.x.y`` it cites is a module
+    or an attribute of one (``Simulation.method`` names a method of the time loop), so the page
+    fails here as soon as a rename leaves it behind."""
+    import importlib
+
+    from sphlab.simulation import Simulation
+
+    text = (DOCS / "code_tour.md").read_text(encoding="utf-8")
+    names = set(re.findall(r"`(sphlab(?:\.\w+)+)`", text))
+    methods = set(re.findall(r"`Simulation\.(\w+)`", text))
+    assert len(names) > 30 and methods
+    missing = []
+    for name in sorted(names):
+        parts = name.split(".")
+        for k in range(len(parts), 0, -1):  # the longest importable module, then attributes
+            try:
+                obj = importlib.import_module(".".join(parts[:k]))
+            except ModuleNotFoundError:
+                continue
+            for attr in parts[k:]:
+                obj = getattr(obj, attr, None)
+            if obj is None:
+                missing.append(name)
+            break
+    missing += [f"Simulation.{m}" for m in methods if not hasattr(Simulation, m)]
+    assert missing == []
+    # the layer tree names every package and top-level module of src/sphlab
+    package = Path(__file__).resolve().parents[1] / "src" / "sphlab"
+    tree = text.split("```", 2)[1]
+    shown = set(re.findall(r"^\s{2}(\w+(?:\.py|/))", tree, re.M)) | set(re.findall(r"(\w+\.py)", tree))
+    present = {p.name + "/" for p in package.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
+    present |= {p.name for p in package.glob("*.py") if not p.name.startswith("_")}
+    assert present - shown == set()
