@@ -79,7 +79,7 @@ def test_nothing_below_the_time_loop_imports_post_processing():
 
 def test_case_definitions_keep_no_run_state(tmp_path):
     """One definition serves every run of its case (several at once in a sweep's worker): a run
-    keeps its per-run values itself (``sim.case_state``, ``sim.probe_data``), so a definition has
+    keeps its per-run values itself (``sim.case_state``, ``sim.probes``), so a definition has
     no attributes of its own after runs of every case."""
     import sphlab
     from sphlab.cases import CASES

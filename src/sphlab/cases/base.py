@@ -112,16 +112,20 @@ class CaseDefinition:
     # hooks called by the simulation -------------------------------------------------------
     def on_start(self, sim) -> None:
         """Prepare probes (called once, before the first step). Per-run values go into
-        ``sim.case_state`` or ``sim.probe_data``, never on the definition: one definition serves
-        every run of its case, also several at once in one process."""
+        ``sim.case_state``, never on the definition: one definition serves every run of its
+        case, also several at once in one process."""
 
-    def probe(self, sim) -> None:
-        """Sample probes (called at every probe time)."""
+    def probe(self, sim) -> dict[str, dict[str, float]] | None:
+        """What the case measures at this probe time (every ``probe_every`` seconds, at t = 0 and
+        at the end): values by table and column, ``{"front": {"t": t, "x": x}}``; the run keeps
+        the series (``sim.probes``) and writes each table as ``probes/<table>.csv``."""
+        return None
 
     probe_every: float | None = None
 
     def finish(self, sim) -> dict[str, Any]:
-        """Write probe files; return the case's metrics for summary.json."""
+        """The case's metrics for summary.json (from the probe series, ``sim.probes``, and the
+        final state)."""
         return {}
 
     def stop_reason(self, sim) -> str | None:

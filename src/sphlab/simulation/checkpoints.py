@@ -14,7 +14,7 @@ from ..io.checkpoint import checkpoint_path, write_checkpoint
 from .replay import scheme_arrays
 
 LOOP_KEYS = ("t", "steps", "n_out", "next_output", "next_probe", "next_checkpoint", "checkpoint_index", "anchor_t",
-             "anchor_steps", "probe_data", "compile_s")
+             "anchor_steps", "compile_s")
 """The loop's counters a checkpoint holds (with the snapshot number, the warnings and the wall times)."""
 
 
@@ -24,7 +24,7 @@ def loop_state(sim) -> dict[str, Any]:
         "n_out": sim.n_out, "next_output": sim.next_output, "next_probe": sim.next_probe,
         "next_checkpoint": sim.next_checkpoint, "checkpoint_index": sim.checkpoint_index,
         "anchor_t": sim.anchor_t, "anchor_steps": sim.anchor_steps,
-        "probe_data": sim.probe_data, "warnings": sim.warnings,
+        "probe_data": sim.probes.state(), "warnings": sim.warnings,
         "scheme": sim.scheme.checkpoint_state(), "scheme_arrays": scheme_arrays(sim.scheme),
         "compile_s": sim.compile_s,
         "wall_s": sim.wall_s_before + (time.perf_counter() - sim.wall_start),
@@ -64,6 +64,7 @@ def restore(sim) -> list[str]:
     for key in LOOP_KEYS:
         setattr(sim, key, state[key])
     sim.snapshots.index = state["snapshot_index"]
+    sim.probes.restore(state["probe_data"])
     sim.warnings = list(state.get("warnings", []))
     sim.wall_s_before = float(state.get("wall_s", 0.0))
     sim.stepping_s_before = float(state.get("stepping_s", 0.0))

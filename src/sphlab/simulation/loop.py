@@ -51,6 +51,7 @@ from . import checkpoints
 from .guard import describe_divergence, find_divergence, write_last_good
 from .replay import StateCopies, locate_divergence
 from .schedules import CheckpointSchedule
+from .probes import ProbeRecorder
 from .summary import run_summary
 from .setup import check_initial_particles, check_settings, choose_time_step
 from .signals import SignalFlag
@@ -97,7 +98,7 @@ class Simulation:
         self.t = 0.0
         self.steps = 0
         self.status = "ok"
-        self.probe_data: dict[str, list] = {}
+        self.probes = ProbeRecorder()  # the series of the case's probes
         self.case_state: dict[str, Any] = {}  # the case's per-run values (its probes' references)
         self.warnings: list[str] = []
         self.message = ""
@@ -292,8 +293,11 @@ class Simulation:
         return steps, reached
 
     def _probe(self) -> None:
-        with np.errstate(all="ignore"):  # a probe that is undefined (0/0) records NaN
-            self.case.definition.probe(self)
+        """Record what the case measures now (a probe that is undefined, 0/0, records NaN)."""
+        with np.errstate(all="ignore"):
+            values = self.case.definition.probe(self)
+        if values:
+            self.probes.record(values)
 
     def _finish(self) -> None:
         ok = self.status == "ok"
@@ -303,6 +307,10 @@ class Simulation:
         metrics = {}
         if ok:
             with self._writing(self.run_dir / "probes"):
+                last = self.probes.last_time()
+                if self.case.definition.probe_every and (last is None or last < self.t - 1e-12):  # at the end too
+                    self._probe()
+                self.probes.write(self.run_dir)
                 with np.errstate(all="ignore"):  # an undefined metric (0/0) is written as null
                     metrics = self.case.definition.finish(self)
         self.summary = run_summary(self, metrics)

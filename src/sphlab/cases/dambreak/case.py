@@ -164,10 +164,8 @@ class DamBreakCase(CaseDefinition):
     # -- probes ----------------------------------------------------------------------------------
     probe_every = 0.0025
 
-    def on_start(self, sim) -> None:
-        sim.probe_data = {"front": [], "height": []}
-
-    def probe(self, sim) -> None:
+    def probe(self, sim) -> dict[str, dict[str, float]]:
+        """The surge front on the floor and the water height at the left wall (m)."""
         p = sim.particles
         dx = sim.case.info["dx"]
         fluid = p.kind == FLUID
@@ -176,18 +174,12 @@ class DamBreakCase(CaseDefinition):
         wall = x[:, 0] < 2.0 * dx
         front = surge_front(x[floor, 0], dx)
         height = x[wall, 1].max() + 0.5 * dx if np.any(wall) else 0.0
-        sim.probe_data["front"].append((sim.t, float(front)))
-        sim.probe_data["height"].append((sim.t, float(height)))
+        return {"front": {"t": sim.t, "x": float(front)}, "height": {"t": sim.t, "h": float(height)}}
 
     def finish(self, sim) -> dict[str, Any]:
-        from ...io.atomic import atomic_write_text
-        if not sim.probe_data["front"] or sim.probe_data["front"][-1][0] < sim.t - 1e-12:
-            self.probe(sim)
-        front = np.array(sim.probe_data["front"])
-        height = np.array(sim.probe_data["height"])
-        probes = sim.run_dir / "probes"
-        atomic_write_text(probes / "front.csv", "t,x\n" + "".join(f"{t:.17g},{x:.17g}\n" for t, x in front))
-        atomic_write_text(probes / "height.csv", "t,h\n" + "".join(f"{t:.17g},{h:.17g}\n" for t, h in height))
+        series = sim.probes.columns("front")
+        front = np.column_stack([series["t"], series["x"]])
+        height = sim.probes.columns("height")["h"]
         info = sim.case.info
         a, n2 = info["column_width"], info["n2"]
         n2_data = 1 if n2 < 1.5 else 2
@@ -204,7 +196,7 @@ class DamBreakCase(CaseDefinition):
             "front_rmse_vs_martin_moyce": rmse,
             "front_rmse_points": npts,
             "front_rmse_vs_martin_moyce_T2.5": rmse25,
-            "residual_height_final": float(height[-1, 1]),
+            "residual_height_final": float(height[-1]),
             "martin_moyce_series": f"n2 = {n2_data}, a = 2.25 in, Froude-scaled to a = {a:.4g} m",
         }
 

@@ -117,10 +117,10 @@ class TankCase(CaseDefinition):
         y = p.x[fluid, 1]
         # per-run values, kept by the run (never on this module's CASE, which every run shares)
         sim.case_state.update(x_initial=p.x[fluid].copy(), bottom=np.isclose(y, y.min()), top=np.isclose(y, y.max()))
-        sim.probe_data = {"t": [], "pressure_l2_rel_error": [], "bottom_pressure_rel_error": [],
-                          "kinetic_energy": [], "max_speed": []}
 
-    def probe(self, sim) -> None:
+    def probe(self, sim) -> dict[str, dict[str, float]]:
+        """The pressure errors against the exact hydrostatic pressure, the kinetic energy and the
+        largest speed of the water."""
         p, params = sim.particles, sim.case.params
         fluid = p.kind == FLUID
         x = p.x[fluid]
@@ -128,24 +128,17 @@ class TankCase(CaseDefinition):
         p_h = self.exact_pressure(sim, x[:, 1])
         scale = sim.scheme.params.rho0 * params["physics.gravity"] * params["geometry.depth"]
         bottom = sim.case_state["bottom"]
-        d = sim.probe_data
-        d["t"].append(sim.t)
-        d["pressure_l2_rel_error"].append(float(np.sqrt(np.mean((pressure - p_h) ** 2)) / scale))
-        d["bottom_pressure_rel_error"].append(
-            float(abs(pressure[bottom].mean() - p_h[bottom].mean()) / p_h[bottom].mean()))
         speed2 = np.sum(p.v[fluid] ** 2, axis=1)
-        d["kinetic_energy"].append(float(0.5 * np.sum(p.m[fluid] * speed2)))
-        d["max_speed"].append(float(np.sqrt(speed2.max())))
+        return {"tank": {
+            "t": sim.t,
+            "pressure_l2_rel_error": float(np.sqrt(np.mean((pressure - p_h) ** 2)) / scale),
+            "bottom_pressure_rel_error": float(abs(pressure[bottom].mean() - p_h[bottom].mean()) / p_h[bottom].mean()),
+            "kinetic_energy": float(0.5 * np.sum(p.m[fluid] * speed2)),
+            "max_speed": float(np.sqrt(speed2.max())),
+        }}
 
     def finish(self, sim) -> dict[str, Any]:
-        from ...io.atomic import atomic_write_text
-        d = {k: np.asarray(v) for k, v in sim.probe_data.items()}
-        if not len(d["t"]) or d["t"][-1] < sim.t - 1e-12:
-            self.probe(sim)
-            d = {k: np.asarray(v) for k, v in sim.probe_data.items()}
-        cols = list(d)
-        rows = "\n".join(",".join(repr(float(d[c][i])) for c in cols) for i in range(len(d["t"])))
-        atomic_write_text(sim.run_dir / "probes" / "tank.csv", ",".join(cols) + "\n" + rows + "\n")
+        d = sim.probes.columns("tank")
         window = d["t"] >= sim.t - METRIC_WINDOW - 1e-12
         p = sim.particles
         fluid = p.kind == FLUID
