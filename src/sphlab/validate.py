@@ -1,7 +1,8 @@
 """Validation: each built-in case at its reference settings, against its reference.
 
-The acceptance table :data:`ACCEPTANCE` says, per case, which metric of ``summary.json`` is
-compared with what, and the tolerance it must stay below:
+The acceptance table :data:`ACCEPTANCE` (from each case's folder, ``cases/<name>/acceptance.py``)
+says, per case, which metric of ``summary.json`` is compared with what, and the tolerance it must
+stay below:
 
 ========  ==============================  ==================================================
 case      metric                          passes when
@@ -28,7 +29,7 @@ from typing import Any, Callable
 from .cases import CASES
 from .post.acceptance import ACCEPTANCE, Check, check_run, check_summary, format_table
 
-CASE_NAMES = ("plate", "tank", "dambreak")
+CASE_NAMES = tuple(name for name, case in CASES.items() if case.acceptance)  # the registry's order
 
 # the settings each case is validated at (on top of its defaults), and what --quick changes: from
 # each case's folder (cases/<name>/acceptance.py)

@@ -19,7 +19,7 @@ from .dambreak import CASE as DAMBREAK
 from .plate import CASE as PLATE
 from .tank import CASE as TANK
 
-CASES: dict[str, CaseDefinition] = {c.name: c for c in (DAMBREAK, PLATE, TANK)}
+CASES: dict[str, CaseDefinition] = {c.name: c for c in (PLATE, TANK, DAMBREAK)}  # the paper's order (4.1-4.3)
 
 
 def builtin_cases() -> dict[str, CaseDefinition]:
