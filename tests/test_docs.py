@@ -4,6 +4,7 @@ prints from the case schema."""
 
 from __future__ import annotations
 
+import os
 import re
 import tomllib
 from pathlib import Path
@@ -149,3 +150,43 @@ def test_every_name_of_the_code_tour_exists():
     present = {p.name + "/" for p in package.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
     present |= {p.name for p in package.glob("*.py") if not p.name.startswith("_")}
     assert present - shown == set()
+
+
+def test_a_new_case_folder_and_one_registry_line_make_a_built_in_case(tmp_path):
+    """The folder of docs/custom_cases.md ("A new built-in case"), written into a copy of the
+    package with the one registry line the page names, is a built-in case: ``sphlab cases``
+    lists it and ``sphlab run drop`` (shortened) runs it with its figures and a report that
+    shows its acceptance check. Nothing else of the package is edited."""
+    import shutil
+    import subprocess
+    import sys
+
+    package = Path(__file__).resolve().parents[1] / "src" / "sphlab"
+    copy = tmp_path / "src" / "sphlab"
+    shutil.copytree(package, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    text = (DOCS / "custom_cases.md").read_text(encoding="utf-8")
+    section = text.split("## A new built-in case", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```python\n# (src/sphlab/cases/drop/\S+)\n(.*?)```", section, re.S)
+    assert {Path(name).name for name, _ in blocks} == {"__init__.py", "case.py", "figures.py", "acceptance.py"}
+    for name, code in blocks:
+        target = tmp_path / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(code, encoding="utf-8")
+    registry = copy / "cases" / "__init__.py"
+    source = registry.read_text(encoding="utf-8")
+    assert "(PLATE, TANK, DAMBREAK)" in source
+    source = source.replace("from .tank import CASE as TANK\n", "from .tank import CASE as TANK\nfrom .drop import CASE as DROP\n")
+    registry.write_text(source.replace("(PLATE, TANK, DAMBREAK)", "(PLATE, TANK, DAMBREAK, DROP)"), encoding="utf-8")
+
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / "src"))
+    cli = [sys.executable, "-c", "import sys; from sphlab.cli import main; sys.exit(main(sys.argv[1:]))"]
+    listed = subprocess.run([*cli, "cases"], capture_output=True, text=True, env=env, timeout=300)
+    assert listed.returncode == 0 and "drop" in {line.split()[0] for line in listed.stdout.splitlines()}
+    out = tmp_path / "run"
+    done = subprocess.run([*cli, "run", "drop", "--set", "time.t_end=0.02", "--set", "output.every=0.01",
+                           "--set", "geometry.dx=0.01", "-o", str(out), "--quiet"],
+                          capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (out / "plots" / "field_speed_t0.0200.png").is_file()
+    report = (out / "report.html").read_text(encoding="utf-8")
+    assert "max_speed" in report and "cases/drop/acceptance.py" in report and "all checks pass" in report
