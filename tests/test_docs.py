@@ -98,7 +98,7 @@ def test_the_own_case_example_runs_with_its_figures(tmp_path):
     import sys
 
     text = (DOCS / "custom_cases.md").read_text(encoding="utf-8")
-    (code,) = [block for block in re.findall(r"```python\n(.*?)```", text, re.S) if "class DropCase" in block]
+    (code,) = [block for block in re.findall(r"```python\n(.*?)```", text, re.S) if "definition = DropCase()" in block]
     assert '{"physics.c0": 20.0}' in code and '"runs/drop"' in code
     code = code.replace('{"physics.c0": 20.0}', '{"physics.c0": 20.0, "time.t_end": 0.02, "output.every": 0.01}')
     code = code.replace('"runs/drop"', repr(str(tmp_path / "drop")))
