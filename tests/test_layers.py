@@ -96,7 +96,7 @@ def test_case_definitions_keep_no_run_state(tmp_path):
 def test_the_loop_and_the_schemes_make_every_attribute_in_init(tmp_path):
     """Everything the time loop and a scheme hold is named in their ``__init__`` (a student reads
     it there): a run adds no attribute to either."""
-    from sphlab.runner import simulation
+    from sphlab.runner import simulation_for as simulation
     from sphlab.cases import load_case
     tiny = {"plate": {"geometry.np": 8, "time.t_end": 0.005},
             "dambreak": {"geometry.dx": 0.0114, "geometry.tank_length": 0.3, "time.t_end": 0.005}}
@@ -107,3 +107,63 @@ def test_the_loop_and_the_schemes_make_every_attribute_in_init(tmp_path):
         sim.run()
         after = {"loop": set(vars(sim)), "scheme": set(vars(sim.scheme))}
         assert {k: after[k] - before[k] for k in after} == {"loop": set(), "scheme": set()}, name
+
+
+def test_each_case_says_the_field_its_pictures_show():
+    """The default field of ``sphlab plot --time`` and ``sphlab animate`` comes from the case's
+    folder: the plate's temperature, the dam break's speed, the tank's pressure, and for the
+    tank's modified form (snapshots with ``p_total``) the physical pressure, not P."""
+    import numpy as np
+
+    from sphlab.post.plotting import default_field
+    one = np.zeros(3)
+    assert default_field("plate", {"T": one}) == "T"
+    assert default_field("dambreak", {"v": np.zeros((3, 2))}) == "speed"
+    assert default_field("tank", {"p": one}) == "p"
+    assert default_field("tank", {"p": one, "p_total": one}) == "p_total"
+    assert default_field("no_such_case", {"p": one}) == "p"
+
+
+def test_a_second_signal_stops_at_once_and_a_repeated_one_is_ignored(monkeypatch):
+    """The first SIGINT sets the flag the loop reads between calls; the same signal delivered
+    again within a second (a wrapper passing it on) changes nothing; one later stops the run at
+    once, naming the latest checkpoint."""
+    import signal
+    import time
+
+    import pytest
+
+    from sphlab.simulation import Interrupted
+    from sphlab.simulation.signals import SignalFlag
+    flag = SignalFlag(lambda: "checkpoint_0003.h5")
+    clock = [100.0]
+    monkeypatch.setattr(time, "monotonic", lambda: clock[0])
+    flag._handle(signal.SIGINT, None)
+    assert flag.pending == signal.SIGINT
+    clock[0] += 0.5
+    flag._handle(signal.SIGINT, None)  # the same delivery passed on: ignored
+    clock[0] += 2.0
+    with pytest.raises(Interrupted) as stopped:
+        flag._handle(signal.SIGTERM, None)
+    assert stopped.value.exit_code == 143 and stopped.value.checkpoint == "checkpoint_0003.h5"
+
+
+def test_probe_series_survive_a_checkpoint_in_their_column_order():
+    """The probe recorder's state comes back with its columns in order even from a store that
+    sorts keys (a checkpoint's JSON); a checkpoint with the probes' earlier form is refused in one
+    line, not misread."""
+    import json
+
+    import pytest
+
+    from sphlab.config import CaseError
+    from sphlab.simulation.probes import ProbeRecorder
+    recorder = ProbeRecorder()
+    recorder.record({"height": {"t": 0.0, "h": 0.114}})
+    recorder.record({"height": {"t": 0.01, "h": 0.11}})
+    again = ProbeRecorder()
+    again.restore(json.loads(json.dumps(recorder.state(), sort_keys=True)))
+    assert list(again.tables["height"]) == ["t", "h"]
+    assert again.tables == recorder.tables
+    with pytest.raises(CaseError, match="earlier sphlab version"):
+        ProbeRecorder().restore({"height": [[0.0, 0.114], [0.01, 0.11]]})

@@ -32,7 +32,7 @@ def test_animation_frames_drawn_during_the_run_show_the_snapshots(tmp_path):
     its own snapshot's state, at its own time. And the run's animation was encoded from them."""
     import numpy as np
     from sphlab.io.snapshots import read_snapshot
-    from sphlab.runner import simulation
+    from sphlab.runner import simulation_for as simulation
     sim = simulation(sphlab.load_case("dambreak", overrides=TINY), tmp_path / "db")
     sim.run()
     live = sim.outputs.recorder

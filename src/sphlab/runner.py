@@ -9,24 +9,19 @@ from pathlib import Path
 
 from .cases import Case, load_case
 from .post.outputs import CaseOutputs
-from .simulation import Result, Simulation, default_run_dir, snapshot_count
+from .simulation import Result, Simulation, default_run_dir
 
 
-def case_outputs(case: Case, run_dir: Path) -> CaseOutputs:
-    """The outputs of a run of ``case`` into ``run_dir`` beyond its own files."""
-    return CaseOutputs(case, run_dir, snapshot_count(case.output_every, case.t_end))
-
-
-def simulation(case: Case, out: str | Path | None = None, *, progress: bool = False, log=None) -> Simulation:
+def simulation_for(case: Case, out: str | Path | None = None, *, progress: bool = False, log=None) -> Simulation:
     """The simulation of ``case`` into ``out`` (default ``runs/<case>-<timestamp>``) with its outputs."""
     run_dir = Path(out) if out is not None else default_run_dir(case.name)
-    return Simulation(case, run_dir, progress=progress, log=log, outputs=case_outputs(case, run_dir))
+    return Simulation(case, run_dir, progress=progress, log=log, outputs=CaseOutputs(case, run_dir))
 
 
 def run(case: Case, out: str | Path | None = None, *, progress: bool = False, log=None) -> Result:
     """Run a case into the folder ``out`` (default ``runs/<case>-<timestamp>``): snapshots,
     probes, summary, and the outputs its ``output.*`` keys ask for."""
-    return simulation(case, out, progress=progress, log=log).run()
+    return simulation_for(case, out, progress=progress, log=log).run()
 
 
 def resume(run_dir: str | Path, *, progress: bool = False, log=None) -> Result:
@@ -45,4 +40,4 @@ def resume(run_dir: str | Path, *, progress: bool = False, log=None) -> Result:
         if isinstance(summary, dict) and summary.get("status") == "ok":
             return Result(run_dir, summary, load_case(run_dir / "case.toml"))
     return Simulation.from_run_dir(run_dir, progress=progress, log=log,
-                                   outputs=lambda case: case_outputs(case, run_dir)).run()
+                                   outputs=lambda case: CaseOutputs(case, run_dir)).run()

@@ -11,7 +11,7 @@ from ..boundaries import WALL_MODELS, wall_layers, wall_line
 from ..config import CaseError, Param
 from ..schemes.fluid import DENSITY_DIFFUSION, INTEGRATORS, FluidParams
 from ..kernels import get_kernel
-from ..particles import FLUID, VIRTUAL, WALL, Particles
+from ..particles import VIRTUAL, WALL
 from ..physics.eos import tait_b, tait_c0
 
 FLUID_SCHEMA: dict[str, Param] = {

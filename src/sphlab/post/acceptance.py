@@ -12,7 +12,8 @@ from ..cases.base import Criterion
 from ..io.run_folder import load_run
 
 ACCEPTANCE: dict[str, list[Criterion]] = {name: list(case.acceptance) for name, case in CASES.items()}
-"""The acceptance table: per case, the metrics of ``summary.json`` and their limits."""
+"""The acceptance table of the built-in cases: per case, the metrics of ``summary.json`` and their
+limits (what ``sphlab validate`` lists; :func:`check_summary` reads the registry itself)."""
 
 
 @dataclass
@@ -45,7 +46,8 @@ def check_summary(params: dict, summary: dict) -> list[Check]:
     metrics = summary.get("metrics") or {}
     status = str(summary.get("status", "ok"))
     out = []
-    for c in ACCEPTANCE.get(case, []):
+    definition = CASES.get(case)
+    for c in (definition.acceptance if definition is not None else []):
         if not c.applies(params):
             continue
         limit = float(c.limit(params, summary))

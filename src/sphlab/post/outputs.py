@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..io.background import OutputHooks
+from ..simulation.schedules import snapshot_count
 from .presentation import presentation
 
 
@@ -19,12 +20,10 @@ class CaseOutputs(OutputHooks):
     """ParaView files, figures, animation and report of one run of ``case`` into ``run_dir``
     (each as the case's ``output.vtk`` and ``output.plots`` ask)."""
 
-    def __init__(self, case, run_dir: Path, snapshots: int):
-        """``snapshots``: the number of snapshots of the whole run (the animation's frames are
-        picked from them)."""
+    def __init__(self, case, run_dir: Path):
         self.case = case
         self.run_dir = Path(run_dir)
-        self.snapshots = snapshots
+        self.snapshots = snapshot_count(case.output_every, case.t_end)  # the animation picks its frames among them
         self.vtk = bool(case.params.get("output.vtk", False))
         self.plots = bool(case.params.get("output.plots", False))
         self.presentation = presentation(case.name, case.definition)
@@ -81,11 +80,11 @@ class CaseOutputs(OutputHooks):
             with writing(run_dir / "plots"), warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 self.presentation.figures(run_dir)
-        from .report import _strict, after_run  # the animation (cases that move) and report.html
+        from .report import after_run, strict  # the animation (cases that move) and report.html
         recorded = None
         wait()
         if self.frames_failed is not None:
-            if _strict():  # the test suite: a failure of the live frames is a bug to see
+            if strict():  # the test suite: a failure of the live frames is a bug to see
                 raise self.frames_failed
             log(f"warning: the animation's frames were not drawn during the run "
                 f"({self.frames_failed.__class__.__name__}: {self.frames_failed}); drawing them from the snapshots")

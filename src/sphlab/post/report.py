@@ -218,7 +218,8 @@ STRICT_ENV = "SPHLAB_STRICT_OUTPUTS"
 or the report raises instead of becoming a warning (the test suite sets it)."""
 
 
-def _strict() -> bool:
+def strict() -> bool:
+    """Whether failures of the run's outputs raise (:data:`STRICT_ENV`)."""
     return os.environ.get(STRICT_ENV, "") not in ("", "0")
 
 
@@ -242,12 +243,12 @@ def after_run(run_dir: str | Path, *, figures: bool = True, log: Callable[[str],
             from .animation import animate
             animate(run_dir, recorded=recorded)
         except Exception as exc:  # a missing animation must not fail a finished run
-            if _strict():
+            if strict():
                 raise
             log(f"warning: the animation was not written: {exc.__class__.__name__}: {exc}")
     try:
         write_report(run_dir)
     except Exception as exc:
-        if _strict():
+        if strict():
             raise
         log(f"warning: {REPORT_NAME} was not written: {exc.__class__.__name__}: {exc}")

@@ -46,7 +46,7 @@ from ..io.atomic import atomic_write_json, atomic_write_text
 from ..io.background import OutputHooks
 from ..io.run_folder import clear_stale, default_run_dir, prepare_run_dir, remove_temporaries
 from .errors import Diverged, Interrupted, WriteError, signal_name, writing
-from .resume import checkpoint_to_resume, progress_bar
+from .resume import checkpoint_to_resume
 from . import checkpoints
 from .guard import describe_divergence, find_divergence, write_last_good
 from .replay import StateCopies, locate_divergence
@@ -71,6 +71,16 @@ class Result:
     @property
     def metrics(self) -> dict[str, Any]:
         return self.summary["metrics"]
+
+
+def progress_bar(case: Case, t: float):
+    """A tqdm bar over simulated time on a terminal, else None."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+    return tqdm(total=case.t_end, initial=t, unit="s", unit_scale=False, desc=case.name,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.4g}/{total:.4g} s "
+                           "[{elapsed}<{remaining}, {postfix}]", file=sys.stderr, leave=False)
 
 
 class Simulation:

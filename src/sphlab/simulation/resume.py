@@ -1,9 +1,7 @@
-"""Continuing a run: the checks that a run folder can be resumed, and the progress bar a run
-shows on a terminal (which starts where the run is)."""
+"""Continuing a run: the checks that a run folder can be resumed."""
 
 from __future__ import annotations
 
-import sys
 import tomllib
 from pathlib import Path
 
@@ -37,12 +35,3 @@ def checkpoint_to_resume(run_dir: Path) -> tuple[Case, tuple]:
         raise CaseError(f"checkpoint {path} does not match the particles of {run_dir}/case.toml")
     return case, (path, arrays, state)
 
-
-def progress_bar(case: Case, t: float):
-    """A tqdm bar over simulated time on a terminal, else None."""
-    if not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-    return tqdm(total=case.t_end, initial=t, unit="s", unit_scale=False, desc=case.name,
-                bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.4g}/{total:.4g} s "
-                           "[{elapsed}<{remaining}, {postfix}]", file=sys.stderr, leave=False)
