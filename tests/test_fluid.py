@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import sphlab
-from sphlab.boundaries import WALL_ADAMI, reflect_off_planes
-from sphlab.schemes.fluid import DENSITY_DIFFUSION, FluidParams, WeaklyCompressible
+from sphlab.boundaries import reflect_off_planes
+from sphlab.schemes.fluid import FluidParams, WeaklyCompressible
 from sphlab.integrators import INTEGRATORS, stable_step
 from sphlab.kernels import KERNELS, get_kernel
 from sphlab.neighbours import neighbour_lists
@@ -25,6 +25,8 @@ from sphlab.physics.continuity import continuity_ab, density_diffusion_ab
 from sphlab.physics.correction import cspm_gradient, invert_2x2, shepard_density
 from sphlab.physics.energy import energy_rate_ab
 from sphlab.physics.eos import tait_b, tait_c0, tait_density, tait_pressure
+from sphlab.physics.models import (CSPM, ArtificialViscosity, DensityDiffusion, FluidModel, FreeSurface,
+                                   LaminarViscosity, Smoothing, TaitEOS, TimeStepping, Walls)
 from sphlab.physics.momentum import pressure_ab
 from sphlab.physics.viscosity import monaghan_pi_ab, morris_viscosity_ab
 
@@ -35,27 +37,23 @@ C0 = 20.0
 KERNEL_NAMES = list(KERNELS)
 CUBIC = "cubic_spline"
 
-_FLOAT_FIELDS = {"h", "support_radius", "rho0", "b", "gamma", "c0", "gx", "gy", "mu", "alpha", "beta", "delta",
-                 "cspm_threshold", "free_surface_threshold", "lj_d", "lj_r0", "restitution", "cfl"}
-
-
-def make_params(kernel_name: str = CUBIC, **changes) -> FluidParams:
-    """FluidParams for spacing DX with h = 2.4 DX / support (21 neighbours, as the cases use).
-
-    Every field gets the Python type the cases give it (float or int), so that the compiled
-    versions are the ones the cases use and compile once per kernel.
-    """
+def make_model(kernel_name: str = CUBIC, **groups) -> FluidModel:
+    """The models for spacing DX with h = 2.4 DX / support (21 neighbours, as the cases use):
+    artificial and laminar viscosity on, no gravity, no density diffusion, no CSPM; ``groups``
+    replace whole groups (e.g. ``gravity=(0.0, -9.81)``)."""
     kernel = get_kernel(kernel_name)
     h = 2.4 * DX / kernel.support
-    base = dict(
-        h=h, support_radius=kernel.radius(h), rho0=RHO0, b=tait_b(RHO0, C0, GAMMA), gamma=GAMMA, c0=C0,
-        gx=0.0, gy=0.0, mu=1.0e-3, alpha=0.1, beta=0.2, delta=0.1, delta_form=DENSITY_DIFFUSION["none"],
-        cspm_density=0, cspm_gradient=0, cspm_threshold=0.95, free_surface_zero_pressure=0, fluid_pass=0,
-        free_surface_threshold=1.5, wall_model=WALL_ADAMI, lj_d=1.0, lj_r0=DX, restitution=1.0, cfl=0.25,
-        integrator=INTEGRATORS["symplectic"],
-    )
-    base.update(changes)
-    return FluidParams(**{k: float(v) if k in _FLOAT_FIELDS else int(v) for k, v in base.items()})
+    model = FluidModel(
+        smoothing=Smoothing(h, kernel.radius(h)), eos=TaitEOS(RHO0, tait_b(RHO0, C0, GAMMA), GAMMA, C0),
+        gravity=(0.0, 0.0), artificial_viscosity=ArtificialViscosity(0.1, 0.2),
+        laminar_viscosity=LaminarViscosity(1.0e-3), density_diffusion=DensityDiffusion("none", 0.1),
+        cspm=CSPM(False, False, 0.95), free_surface=FreeSurface(False, 1.5), walls=Walls("adami", 1.0, DX, 1.0),
+        time_stepping=TimeStepping("symplectic", 0.25))
+    return model._replace(**groups)
+
+
+def diffusion(form: str) -> DensityDiffusion:
+    return DensityDiffusion(form, 0.1)
 
 
 def lattice(nx: int, ny: int, origin=(0.0, 0.0), jitter: float = 0.0, seed: int = 0) -> np.ndarray:
@@ -84,8 +82,8 @@ def rate_evaluation(kernel_name, prm, x, v, rho, m, kind=None, search="grid"):
     n = len(x)
     kind = np.zeros(n, dtype=np.int8) if kind is None else kind
     particles = Particles.create(x, kind, v=v, rho=rho, m=m)
-    margin = 2.0 * prm.support_radius
-    scheme = WeaklyCompressible(kernel=get_kernel(kernel_name), params=prm, search=search,
+    margin = 2.0 * prm.smoothing.support_radius
+    scheme = WeaklyCompressible(kernel=get_kernel(kernel_name), model=prm, search=search,
                                 domain=(x.min(axis=0) - margin, x.max(axis=0) + margin))
     scheme.prepare(particles)
     out = scheme.evaluate(particles)
@@ -125,15 +123,15 @@ MOMENTUM_RTOL = 1e-12
 
 
 @pytest.mark.parametrize("kernel_name", KERNEL_NAMES)
-@pytest.mark.parametrize("diffusion", ["none", "molteni_colagrossi", "fourtakas"])
-def test_momentum_conserved(kernel_name, diffusion):
+@pytest.mark.parametrize("form", ["none", "molteni_colagrossi", "fourtakas"])
+def test_momentum_conserved(kernel_name, form):
     x, v, rho, m = random_cloud()
-    prm = make_params(kernel_name, delta_form=DENSITY_DIFFUSION[diffusion])
+    prm = make_model(kernel_name, density_diffusion=diffusion(form))
     _, acc, _, particles, _ = rate_evaluation(kernel_name, prm, x, v, rho, m)
     assert np.all(np.isfinite(acc))
     # the rates are of this state: p from the Tait equation (1e-12: the gamma = 7 power by
     # multiplications and the general power differ by a few ulps of (rho/rho0)^7 ~ 1e-16 B)
-    np.testing.assert_allclose(particles.p, tait_pressure.py_func(rho, RHO0, prm.b, GAMMA), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(particles.p, tait_pressure.py_func(rho, RHO0, prm.eos.b, GAMMA), rtol=1e-12, atol=1e-9)
     # the forces must be far from zero, or the ratio below would test nothing
     assert np.abs(m[:, None] * acc).sum() > 1e3 * RHO0 * DX * DX
     assert relative_momentum_residual(m, acc) < MOMENTUM_RTOL
@@ -143,14 +141,14 @@ def test_momentum_direct_search_and_cspm_gradient():
     """The direct (all-pairs) search gives the same conserving rates; the CSPM pressure gradient
     is not antisymmetric, and the same measure sees it."""
     x, v, rho, m = random_cloud(seed=2)
-    prm = make_params(CUBIC, delta_form=DENSITY_DIFFUSION["fourtakas"])
+    prm = make_model(CUBIC, density_diffusion=diffusion("fourtakas"))
     _, acc_grid, _, _, _ = rate_evaluation(CUBIC, prm, x, v, rho, m)
     _, acc, _, _, _ = rate_evaluation(CUBIC, prm, x, v, rho, m, search="direct")
     assert relative_momentum_residual(m, acc) < MOMENTUM_RTOL
     # the same sums in another neighbour order: round-off of the pair sum, 1e-12 of its terms
     scale = np.abs(m[:, None] * acc).sum() / len(x)
     np.testing.assert_allclose(m[:, None] * acc, m[:, None] * acc_grid, rtol=0, atol=1e-12 * scale)
-    cspm = prm._replace(cspm_gradient=1, fluid_pass=1, cspm_threshold=2.0)
+    cspm = prm._replace(cspm=CSPM(gradient=True, threshold=2.0))
     _, acc_cspm, _, _, _ = rate_evaluation(CUBIC, cspm, x, v, rho, m)
     # CSPM trades conservation for consistency: its residual is of order one, not round-off
     assert relative_momentum_residual(m, acc_cspm) > 1e-6
@@ -173,19 +171,19 @@ def random_pairs(count: int, seed: int = 3):
 def test_pair_functions_are_antisymmetric():
     """F_ab = -F_ba for the pair functions called with a and b swapped (r_ba = -r_ab, v_ba = -v_ab,
     grad W_ba = -grad W_ab)."""
-    prm = make_params(CUBIC)
+    model = make_model(CUBIC)
     for h, r_ab, v_ab, rho_a, rho_b, p_a, p_b, m_a, m_b, gw_ab in random_pairs(200):
         r2 = float(r_ab @ r_ab)
         rho_mean = 0.5 * (rho_a + rho_b)
         inv_eta = 1.0 / (r2 + 0.01 * h * h)
-        pi_ab = monaghan_pi_ab(float(v_ab @ r_ab), inv_eta, h, C0, rho_mean, prm.alpha, prm.beta)
+        pi_ab = monaghan_pi_ab(float(v_ab @ r_ab), inv_eta, h, C0, rho_mean, model.artificial_viscosity.alpha, model.artificial_viscosity.beta)
         # Pi depends on the pair only through v_ab . r_ab, r^2 and the pair means, all symmetric
         # in a and b, so Pi_ba = Pi_ab and one value serves both particles. Eq. (8) by hand:
         # Pi = (-alpha c mu + beta mu^2) / rho_mean, mu = h v.r / (r^2 + 0.01 h^2) when v.r < 0
         # (a few operations in another order: 1e-14)
         vr = float(v_ab @ r_ab)
         mu_ab = h * vr / (r2 + 0.01 * h * h)
-        by_hand = (-prm.alpha * C0 * mu_ab + prm.beta * mu_ab**2) / rho_mean if vr < 0 else 0.0
+        by_hand = (-model.artificial_viscosity.alpha * C0 * mu_ab + model.artificial_viscosity.beta * mu_ab**2) / rho_mean if vr < 0 else 0.0
         assert pi_ab == pytest.approx(by_hand, rel=1e-14, abs=0.0)
         pi_ba = pi_ab
         # Pi_ab >= 0 (dissipative) when approaching, zero when receding
@@ -198,14 +196,14 @@ def test_pair_functions_are_antisymmetric():
         np.testing.assert_allclose(f_ab, -f_ba, rtol=1e-15, atol=1e-15 * np.abs(f_ab).max())
         # laminar viscosity (Morris): m_a k_ab v_ab + m_b k_ba v_ba = 0, and k_ab <= 0 (it damps v_ab)
         r_dot_gw = float(r_ab @ gw_ab)  # (-r_ab) . (-gw_ab) is the same number
-        k_ab = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, r_dot_gw, inv_eta)
-        k_ba = morris_viscosity_ab(m_a, prm.mu, prm.mu, rho_b, rho_a, r_dot_gw, inv_eta)
+        k_ab = morris_viscosity_ab(m_b, model.laminar_viscosity.mu, model.laminar_viscosity.mu, rho_a, rho_b, r_dot_gw, inv_eta)
+        k_ba = morris_viscosity_ab(m_a, model.laminar_viscosity.mu, model.laminar_viscosity.mu, rho_b, rho_a, r_dot_gw, inv_eta)
         assert k_ab <= 0.0
         np.testing.assert_allclose(m_a * k_ab * v_ab, -(m_b * k_ba * -v_ab), rtol=1e-15, atol=0.0)
         # density diffusion: V_a D_ab + V_b D_ba = 0 (volume-weighted antisymmetry), for both forms
         for hydro in (0.0, RHO0 * (-9.81 * r_ab[1]) / C0**2):
-            d_ab = density_diffusion_ab(rho_a, rho_b, m_b / rho_b, r_dot_gw, inv_eta, hydro, prm.delta, h, C0)
-            d_ba = density_diffusion_ab(rho_b, rho_a, m_a / rho_a, r_dot_gw, inv_eta, -hydro, prm.delta, h, C0)
+            d_ab = density_diffusion_ab(rho_a, rho_b, m_b / rho_b, r_dot_gw, inv_eta, hydro, model.density_diffusion.delta, h, C0)
+            d_ba = density_diffusion_ab(rho_b, rho_a, m_a / rho_a, r_dot_gw, inv_eta, -hydro, model.density_diffusion.delta, h, C0)
             assert abs(m_a / rho_a * d_ab + m_b / rho_b * d_ba) <= 1e-14 * abs(m_a / rho_a * d_ab) + 1e-300
         # continuity and energy: v_ba . grad W_ba = v_ab . grad W_ab (negation is exact), so each particle
         # gets the same pair term, with the other's mass: m_a e_ab = m_b e_ba (eq. 5 splits the
@@ -228,7 +226,7 @@ def test_total_energy_rate_vanishes_without_laminar_viscosity(kernel_name):
     without gravity: symmetrising sum_ab m_a m_b S_ab v_a . grad W_ab gives 1/2 sum_ab m_a m_b S_ab
     v_ab . grad W_ab, the total of m_a de_a. (The Morris term is not in eq. (5), so mu = 0.)"""
     x, v, rho, m = random_cloud(seed=4)
-    prm = make_params(kernel_name, mu=0.0)
+    prm = make_model(kernel_name, laminar_viscosity=LaminarViscosity(0.0))
     _, acc, de, _, _ = rate_evaluation(kernel_name, prm, x, v, rho, m)
     kinetic = m * np.einsum("ij,ij->i", v, acc)
     internal = m * de
@@ -244,15 +242,15 @@ def test_total_energy_rate_vanishes_without_laminar_viscosity(kernel_name):
 
 
 @pytest.mark.parametrize("kernel_name", KERNEL_NAMES)
-@pytest.mark.parametrize("diffusion", ["molteni_colagrossi", "fourtakas"])
-def test_density_diffusion_conserves_volume_weighted_density(kernel_name, diffusion):
+@pytest.mark.parametrize("form", ["molteni_colagrossi", "fourtakas"])
+def test_density_diffusion_conserves_volume_weighted_density(kernel_name, form):
     """sum_a V_a D_a = 0: the delta-SPH summand times V_a V_b is antisymmetric in a and b, for the
     hydrostatic correction too (g . r_ab changes sign). At rest the continuity term and the
     viscous terms vanish exactly, so drho is the diffusion alone. (The continuity term itself has
     no such identity: sum_a m_b v_ab . grad W_ab over pairs is sum (m_a + m_b) v_ab . grad W_ab,
     which is not zero, so it is not tested.)"""
     x, _, rho, m = random_cloud(seed=5)
-    prm = make_params(kernel_name, delta_form=DENSITY_DIFFUSION[diffusion], gy=-9.81)
+    prm = make_model(kernel_name, density_diffusion=diffusion(form), gravity=(0.0, -9.81))
     drho, _, _, _, _ = rate_evaluation(kernel_name, prm, x, np.zeros_like(x), rho, m)
     weighted = m / rho * drho
     assert np.abs(weighted).sum() > 0.0
@@ -276,10 +274,9 @@ def small_tank():
 @pytest.mark.parametrize("integrator", list(INTEGRATORS))
 def test_advance_never_changes_masses(integrator):
     particles = small_tank()
-    prm = make_params(CUBIC, gy=-9.81, delta_form=DENSITY_DIFFUSION["fourtakas"], cspm_density=1,
-                      cspm_gradient=1, fluid_pass=1, free_surface_zero_pressure=1,
-                      integrator=INTEGRATORS[integrator])
-    scheme = WeaklyCompressible(kernel=get_kernel(CUBIC), params=prm,
+    prm = make_model(CUBIC, gravity=(0.0, -9.81), density_diffusion=diffusion("fourtakas"), cspm=CSPM(True, True),
+                     free_surface=FreeSurface(True), time_stepping=TimeStepping(integrator, 0.25))
+    scheme = WeaklyCompressible(kernel=get_kernel(CUBIC), model=prm,
                                 domain=(np.array([-0.1, -0.1]), np.array([0.2, 0.2])))
     scheme.prepare(particles)
     scheme.set_dt(None)
@@ -373,8 +370,7 @@ CSPM_RTOL = 1e-10
 
 def test_cspm_reference_functions_exact_near_edge():
     kernel = get_kernel(CUBIC)
-    prm = make_params(CUBIC)
-    h, radius = prm.h, prm.support_radius
+    h, radius = make_model(CUBIC).smoothing
     x, volume = edge_block()
     rho_c = 1003.0
     m = rho_c * volume
@@ -406,8 +402,8 @@ def test_compiled_cspm_density_and_pressure_gradient_exact_near_edge():
     """The boundary pass (shepard, rho_cspm, cspm_inv) and the CSPM pressure gradient of the rates
     pass, through WeaklyCompressible.evaluate, against the plain sums that they correct."""
     kernel = get_kernel(CUBIC)
-    prm = make_params(CUBIC, cspm_density=1, cspm_gradient=1, fluid_pass=1, cspm_threshold=2.0)
-    h, radius = prm.h, prm.support_radius
+    prm = make_model(CUBIC, cspm=CSPM(True, True, 2.0))
+    h, radius = prm.smoothing
     x, volume = edge_block(seed=8)
     within, first_row = near_edge_masks(x, radius)
     a_pair, b_pair = pairs_within_support(x, radius)
@@ -435,7 +431,7 @@ def test_compiled_cspm_density_and_pressure_gradient_exact_near_edge():
     # from rho_c by round-off, and the Tait pressure of it by ~gamma * 1e-16 * B = 1e-10 Pa, a
     # gradient of ~1e-8 Pa/m; against p_c / (rho_c dx) = 1.2e2 m/s^2, the size of the plain
     # force at the edge, that is ~1e-13: 1e-10 of it is the bound.
-    p_c = tait_pressure(rho_c, RHO0, prm.b, GAMMA)
+    p_c = tait_pressure(rho_c, RHO0, prm.eos.b, GAMMA)
     assert np.abs(acc[within]).max() < CSPM_RTOL * p_c / (rho_c * DX)
 
     # cspm_inv is the inverse of the moment matrix M_ij = sum_b V_b d_i W_ab (x_b - x_a)_j
@@ -448,9 +444,9 @@ def test_compiled_cspm_density_and_pressure_gradient_exact_near_edge():
     # linear pressure: the CSPM pressure gradient is exact, the plain symmetric form errs
     grad = np.array([3.0e3, -7.0e3])
     p_lin = 500.0 + x @ grad
-    rho = tait_density.py_func(p_lin, RHO0, prm.b, GAMMA)
+    rho = tait_density.py_func(p_lin, RHO0, prm.eos.b, GAMMA)
     m = rho * volume
-    linear = prm._replace(cspm_density=0)  # Shepard would smooth the linear density
+    linear = prm._replace(cspm=CSPM(False, True, 2.0))  # Shepard would smooth the linear density
     _, acc, _, particles, _ = rate_evaluation(CUBIC, linear, x, v, rho, m)
     p, rho_after = particles.p, particles.rho
     # the Tait round trip leaves ~1e-16 B = 1e-11 Pa of noise on p: 1e-12 of the gradient over dx
@@ -458,7 +454,7 @@ def test_compiled_cspm_density_and_pressure_gradient_exact_near_edge():
     expected = -grad[None, :] / rho_after[:, None]
     scale = np.abs(grad).max() / rho_after.min()
     np.testing.assert_allclose(acc[within], expected[within], rtol=0, atol=CSPM_RTOL * scale)
-    _, acc_plain, _, _, _ = rate_evaluation(CUBIC, linear._replace(cspm_gradient=0), x, v, rho, m)
+    _, acc_plain, _, _, _ = rate_evaluation(CUBIC, prm._replace(cspm=CSPM(False, False, 2.0)), x, v, rho, m)
     err = np.abs(acc_plain - expected).max(axis=1)
     assert np.all(err[first_row] > 0.01 * scale)
 
@@ -472,7 +468,7 @@ def test_stable_step_hand_computed():
     """dt = min(cfl h / (c0 + max|v|), 0.25 sqrt(h / max|a|), 0.125 h^2 rho0 / mu) over the fluid.
     The expected values are worked out by hand in the comments; the code does the same few
     operations, so they agree to a few ulps (rel 1e-14)."""
-    prm = make_params(CUBIC)  # h = 2.4 DX / 2 = 0.012 m, c0 = 20 m/s, cfl = 0.25, rho0 = 1000, mu = 1e-3
+    prm = FluidParams.of(make_model(CUBIC))  # h = 2.4 DX / 2 = 0.012 m, c0 = 20 m/s, cfl = 0.25, rho0 = 1000, mu = 1e-3
     assert prm.h == pytest.approx(0.012, rel=1e-15)
     kind = np.array([FLUID, FLUID, VIRTUAL], dtype=np.int8)
     # max|v| over the fluid = 5 (a 3-4-5 triangle); the virtual particle's 100 m/s and 1e9 m/s^2
@@ -498,16 +494,17 @@ def test_stable_step_hand_computed():
 def test_scheme_stable_dt_hand_computed():
     domain = (np.zeros(2), np.ones(2))
     kernel = get_kernel(CUBIC)
-    prm = make_params(CUBIC, gy=-9.81)
+    prm = make_model(CUBIC, gravity=(0.0, -9.81))
     # acoustic 0.25 * 0.012 / (20 + 2) = 1.3636...e-4 s; gravity 0.25 sqrt(0.012/9.81) = 8.74e-3 s;
     # viscous 18 s
-    s = WeaklyCompressible(kernel=kernel, params=prm, domain=domain, v_expected=2.0)
+    s = WeaklyCompressible(kernel=kernel, model=prm, domain=domain, v_expected=2.0)
     assert s.stable_dt() == pytest.approx(0.003 / 22.0, rel=1e-14)
     # gravity dominates at |g| = 1e5 m/s^2: 0.25 sqrt(1.2e-7) = 8.660254e-5 s
-    s = WeaklyCompressible(kernel=kernel, params=prm._replace(gx=6.0e4, gy=-8.0e4), domain=domain)
+    s = WeaklyCompressible(kernel=kernel, model=prm._replace(gravity=(6.0e4, -8.0e4)), domain=domain)
     assert s.stable_dt() == pytest.approx(8.660254037844386e-05, rel=1e-14)
     # viscous dominates at mu = 1e3 Pa s: 1.8e-5 s
-    s = WeaklyCompressible(kernel=kernel, params=prm._replace(mu=1.0e3), domain=domain)
+    s = WeaklyCompressible(kernel=kernel, model=prm._replace(laminar_viscosity=LaminarViscosity(1.0e3)),
+                           domain=domain)
     assert s.stable_dt() == pytest.approx(1.8e-5, rel=1e-14)
 
 
@@ -520,7 +517,7 @@ def test_scheme_stable_dt_hand_computed():
 def test_uniform_lattice_at_rest_has_no_interior_force(kernel_name):
     """Uniform density (so uniform pressure), zero velocity, no gravity, on a square lattice:
     every interior particle has its neighbours in +- pairs, whose pressure forces cancel."""
-    prm = make_params(kernel_name, delta_form=DENSITY_DIFFUSION["molteni_colagrossi"])
+    prm = make_model(kernel_name, density_diffusion=diffusion("molteni_colagrossi"))
     x = lattice(21, 21, origin=(0.3, 0.7))  # an offset origin: coordinates with round-off
     n = len(x)
     rho = np.full(n, 1.005 * RHO0)  # p = B (1.005^7 - 1) = 2.03e3 Pa
@@ -528,13 +525,13 @@ def test_uniform_lattice_at_rest_has_no_interior_force(kernel_name):
     drho, acc, de, particles, _ = rate_evaluation(kernel_name, prm, x, np.zeros_like(x), rho, m)
     p = particles.p
     lo, hi = x.min(axis=0), x.max(axis=0)
-    radius = prm.support_radius
+    radius = prm.smoothing.support_radius
     interior = np.all((x > lo + radius + 0.5 * DX) & (x < hi - radius - 0.5 * DX), axis=1)
     assert interior.sum() >= 49
     # the size of one particle's pressure terms, sum_b |m_b 2 p / rho^2 grad W_ab|
     a0 = np.flatnonzero(interior)[0]
     r = np.hypot(*(x[a0] - x).T)
-    scale = np.sum(m * 2.0 * p[0] / rho[0] ** 2 * np.abs(vectorised(get_kernel(kernel_name).dwdr)(r, prm.h)))
+    scale = np.sum(m * 2.0 * p[0] / rho[0] ** 2 * np.abs(vectorised(get_kernel(kernel_name).dwdr)(r, prm.smoothing.h)))
     assert scale > 1.0
     # The +- pairs differ only by the round-off of the coordinates, ~1e-16 * 1 m / dx = 1e-14 of
     # a term; summed over ~20 neighbours: <1e-12 of the scale. 1e-10: two decades of margin.
@@ -598,17 +595,17 @@ def test_free_surface_detection_on_a_block():
     """div r = sum_b V_b (x_b - x_a) . grad W_ab is 2 (the dimension) where the support is full
     and about 1 on an edge; particles with div r below the threshold (1.5) are the free surface,
     except within a support radius of a collision plane (there the wall truncates the kernel)."""
-    prm = make_params(CUBIC)
+    prm = make_model(CUBIC)
     x = lattice(24, 14, origin=(0.2, 0.3))
     n = len(x)
     rho = np.full(n, RHO0)
     particles = Particles.create(x, FLUID, rho=rho, m=RHO0 * DX * DX)
     kernel = get_kernel(CUBIC)
-    radius = prm.support_radius
+    radius = prm.smoothing.support_radius
     lo, hi = x.min(axis=0), x.max(axis=0)
 
     def detect(planes):
-        scheme = WeaklyCompressible(kernel=kernel, params=prm, domain=(lo - 2 * radius, hi + 2 * radius),
+        scheme = WeaklyCompressible(kernel=kernel, model=prm, domain=(lo - 2 * radius, hi + 2 * radius),
                                     planes=planes)
         scheme.prepare(particles)
         scheme.detect_free_surface(particles)
@@ -618,7 +615,7 @@ def test_free_surface_detection_on_a_block():
     # the same sum by numpy over all pairs (another order: 1e-12)
     a_pair, b_pair = pairs_within_support(x, radius)
     r = np.hypot(*(x[a_pair] - x[b_pair]).T)
-    expected = np.bincount(a_pair, -DX * DX * r * vectorised(kernel.dwdr)(r, prm.h), n)
+    expected = np.bincount(a_pair, -DX * DX * r * vectorised(kernel.dwdr)(r, prm.smoothing.h), n)
     np.testing.assert_allclose(div_r, expected, rtol=1e-12, atol=1e-12)
     edge_distance = np.minimum(x - lo, hi - x).min(axis=1)
     interior = edge_distance > radius
@@ -631,7 +628,7 @@ def test_free_surface_detection_on_a_block():
     # an edge particle sees half of its support (plus its own row): about 1, below 1.5 by a margin
     assert div_r[outer_ring].max() < 1.4
     assert np.all(flagged[outer_ring]) and not np.any(flagged[interior])
-    assert np.array_equal(flagged, div_r < prm.free_surface_threshold)
+    assert np.array_equal(flagged, div_r < prm.free_surface.threshold)
 
     # a collision floor just below the bottom row: the particles within a support radius of it
     # are not surface particles, the others are flagged as before
@@ -664,7 +661,7 @@ def test_cspm_inverse_and_its_fallback_where_the_moments_are_ill_conditioned():
     # a particle whose neighbours lie on one line: M has no y-y part (det = 0). The CSPM gradient
     # falls back to the plain sum sum_b V_b (f_b - f_a) grad W_ab, finite, instead of dividing by 0.
     kernel = get_kernel(CUBIC)
-    h = make_params(CUBIC).h
+    h = make_model(CUBIC).smoothing.h
     x = np.column_stack([np.arange(9) * DX, np.zeros(9)])
     volume = np.full(9, DX * DX)
     f = 500.0 + x @ np.array([3.0e3, -7.0e3])

@@ -24,7 +24,8 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from sphlab.cases import builtin_cases  # noqa: E402
+from sphlab.cases import builtin_cases, resolve_case  # noqa: E402
+from sphlab.config import CaseError, parse_set  # noqa: E402
 from sphlab.cli import main  # noqa: E402
 from sphlab.schemes.fluid import WeaklyCompressible  # noqa: E402
 from sphlab.schemes.heat import HeatConduction  # noqa: E402
@@ -187,6 +188,20 @@ def stub_stepping():
     mp.undo()
 
 
+MAX_FUZZ_SNAPSHOTS = 1000  # a drawn time.t_end or output.every may ask for 100,000 snapshots: minutes of writing
+
+
+def few_snapshots(case: str | Path, items: list[str]) -> bool:
+    """False where the case and items resolve to a run of more than MAX_FUZZ_SNAPSHOTS snapshots
+    (valid input, but slow to write; the bound the run itself sets is tested below); True
+    otherwise, bad input included."""
+    try:
+        params = resolve_case(case, dict(parse_set(item) for item in items))[1]
+    except (CaseError, OSError, ValueError, TypeError):
+        return True
+    return params["time.t_end"] / params["output.every"] <= MAX_FUZZ_SNAPSHOTS
+
+
 def check_outcome(argv, capsys, out: Path) -> None:
     with warnings.catch_warnings(record=True) as caught:  # the command line would print them
         warnings.simplefilter("always")
@@ -216,6 +231,7 @@ def check_outcome(argv, capsys, out: Path) -> None:
 def test_set_values(stub_stepping, capsys, case_items):
     case, items = case_items
     base = [f"{k}={toml_literal(v)}" for k, v in {**BASE[case], **QUIET}.items()]
+    hypothesis.assume(few_snapshots(case, base + items))
     work = Path(tempfile.mkdtemp(prefix="sphlab-fuzz-"))
     try:
         out = work / "run"
@@ -239,6 +255,7 @@ def test_case_files(stub_stepping, capsys, content, items, name):
             path.write_bytes(content)
         else:
             path.write_text(content, encoding="utf-8")
+        hypothesis.assume(few_snapshots(path, items))
         out = work / "run"
         argv = ["run", str(path), "-o", str(out), "--quiet"]
         for item in items:
@@ -246,6 +263,17 @@ def test_case_files(stub_stepping, capsys, content, items, name):
         check_outcome(argv, capsys, out)
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def test_too_many_snapshots_is_bad_input(stub_stepping, capsys, tmp_path):
+    """More than MAX_SNAPSHOTS (1e5) snapshots is refused before any work: one line naming
+    output.every, exit 2, no folder."""
+    out = tmp_path / "run"
+    argv = ["run", "plate", "-o", str(out), "--quiet", "--set", "geometry.np=8", "--set", "output.every=1e-6"]
+    code = main(argv)
+    _, stderr = capsys.readouterr()
+    assert code == 2 and len(stderr.strip().splitlines()) == 1 and "output.every" in stderr, stderr
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("target", ["a file", "below a file", "empty"])

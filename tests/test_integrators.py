@@ -22,7 +22,9 @@ import math
 import numpy as np
 import pytest
 
-from sphlab.schemes.fluid import DENSITY_DIFFUSION, FluidParams, WeaklyCompressible
+from sphlab.physics.models import (CSPM, ArtificialViscosity, DensityDiffusion, FluidModel, FreeSurface,
+                                   LaminarViscosity, Smoothing, TaitEOS, TimeStepping, Walls)
+from sphlab.schemes.fluid import WeaklyCompressible
 from sphlab.integrators import INTEGRATORS, drift_kick, symplectic_corrector
 from sphlab.kernels import get_kernel
 from sphlab.particles import FLUID, Particles
@@ -144,18 +146,16 @@ G = 9.81
 ADVANCE_ORDER = {"euler": 1, "symplectic_euler": 1, "symplectic": 2, "predictor_corrector": 2}
 
 
-def blob_params(integrator: str) -> FluidParams:
+def blob_model(integrator: str) -> FluidModel:
     """Inviscid (mu = 0: the Morris term is not in the energy equation), artificial viscosity on
-    (its dissipation goes into the internal energy), gravity on, no density diffusion, no walls.
-    Every field has the Python type the cases give it, so the compiled loop is the cached one."""
+    (its dissipation goes into the internal energy), gravity on, no density diffusion, no walls."""
     kernel = get_kernel("cubic_spline")
     h = 1.2 * DX
-    return FluidParams(
-        h=h, support_radius=kernel.radius(h), rho0=RHO0, b=tait_b(RHO0, C0, 7.0), gamma=7.0, c0=C0,
-        gx=0.0, gy=-G, mu=0.0, alpha=0.1, beta=0.0, delta=0.0, delta_form=DENSITY_DIFFUSION["none"],
-        cspm_density=0, cspm_gradient=0, cspm_threshold=0.95, free_surface_zero_pressure=0, fluid_pass=0,
-        free_surface_threshold=1.5, wall_model=1, lj_d=1.0, lj_r0=DX, restitution=1.0, cfl=0.25,
-        integrator=INTEGRATORS[integrator], zero_negative_pressure=0)
+    return FluidModel(
+        smoothing=Smoothing(h, kernel.radius(h)), eos=TaitEOS(RHO0, tait_b(RHO0, C0, 7.0), 7.0, C0),
+        gravity=(0.0, -G), artificial_viscosity=ArtificialViscosity(0.1, 0.0), laminar_viscosity=LaminarViscosity(0.0),
+        density_diffusion=DensityDiffusion("none", 0.0), cspm=CSPM(), free_surface=FreeSurface(),
+        walls=Walls("adami", 1.0, DX, 1.0), time_stepping=TimeStepping(integrator, 0.25))
 
 
 def blob() -> Particles:
@@ -171,7 +171,7 @@ def blob() -> Particles:
 
 def run_blob(integrator: str, dt: float, t_end: float) -> Particles:
     particles = blob()
-    scheme = WeaklyCompressible(kernel=get_kernel("cubic_spline"), params=blob_params(integrator),
+    scheme = WeaklyCompressible(kernel=get_kernel("cubic_spline"), model=blob_model(integrator),
                                 domain=(np.array([-0.1, -0.1]), np.array([0.22, 0.22])))
     scheme.prepare(particles)
     scheme.set_dt(dt)

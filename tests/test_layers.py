@@ -14,7 +14,8 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "sphlab"
-ABOVE_THE_LOOP = ("sphlab.post", "sphlab.runner", "sphlab.validate", "sphlab.study", "sphlab.reproduce", "sphlab.cli")
+ABOVE_THE_LOOP = ("sphlab.post", "sphlab.runner", "sphlab.validate", "sphlab.study", "sphlab.reproduce", "sphlab.sweeps",
+                  "sphlab.cli")
 
 
 def module_name(path: Path) -> str:

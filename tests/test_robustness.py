@@ -248,10 +248,11 @@ def test_unwritable_output_folder_is_an_error_before_work(tmp_path, capsys):
 def test_checkpoints_leave_the_solution_alone_and_fixed_steps_resume_exactly(tmp_path, capsys, monkeypatch):
     """The plate (fixed time step): checkpoints every call and calls of one step give the bits of
     one long call, and an interrupt (at a step between events) resumes to the same bits."""
-    import sphlab.simulation.loop as simulation  # the time loop's module (its call size)
+    import sphlab.simulation.clock as clock  # the call size
+    import sphlab.simulation.loop as simulation  # the time loop's module
     plain = tmp_path / "plain"
     assert run_cli(["run", *TINY_PLATE, "-o", plain], capsys)[0] == 0
-    monkeypatch.setattr(simulation, "CALL_WALL_S", 1e-9)  # every call: one step
+    monkeypatch.setattr(clock, "CALL_WALL_S", 1e-9)  # every call: one step
     small = tmp_path / "small"
     assert run_cli(["run", *TINY_PLATE, "--set", "output.checkpoint_every=0.0001", "-o", small], capsys)[0] == 0
     assert len(list_checkpoints(small)) == 2

@@ -11,5 +11,6 @@ from .cases import Case, load_case
 from .kernels import KERNELS
 from .particles import Particles
 from .runner import resume, run
+from .sweeps import sweep
 
-__all__ = ["Case", "KERNELS", "Particles", "load_case", "resume", "run", "__version__"]
+__all__ = ["Case", "KERNELS", "Particles", "load_case", "resume", "run", "sweep", "__version__"]

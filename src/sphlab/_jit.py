@@ -121,16 +121,22 @@ _ENTRY_POINTS: dict = {}
 _LAST_CALL: dict = {}  # dispatcher -> (cheap key, the arguments, entry point) of its latest call
 
 
+_SCALARS = (bool, int, float, np.number, np.bool_)
+
+
 def _cheap_key(args, literal_positions) -> tuple:
     """What decides the compiled signature of a call, without Numba's typing: the identity of
     each array and tuple argument (the caller keeps them alive, see below), with the array's
-    dtype, rank and layout; the type of each scalar; the value of each literal argument."""
+    dtype, rank and layout; the type of each scalar and of each number of a tuple of numbers;
+    the value of each literal argument."""
     key = []
     for i, a in enumerate(args):
         if i in literal_positions:
             key.append(("literal", type(a), a))
         elif isinstance(a, np.ndarray):
             key.append((id(a), a.dtype.num, a.ndim, a.flags.c_contiguous, a.flags.writeable))
+        elif isinstance(a, tuple) and all(isinstance(x, _SCALARS) for x in a):
+            key.append((type(a),) + tuple(type(x) for x in a))  # a tuple of numbers: by its types
         elif isinstance(a, tuple):
             key.append((id(a),))
         else:

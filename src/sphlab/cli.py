@@ -158,14 +158,41 @@ def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
     if args.output is not None:
         _check_output(Path(args.output))
-    print(reproduce(args.output, quick=args.quick, sections=tuple(args.only or ()), overrides=_overrides(args.set)))
+    print(reproduce(args.output, quick=args.quick, sections=tuple(args.only or ()), overrides=_overrides(args.set),
+                    workers=args.workers))
     return EXIT_OK
 
 
 def cmd_study(args) -> int:
     from .study import plate_study
-    plate_study(Path(args.output) if args.output else None, quick=args.quick)
+    plate_study(Path(args.output) if args.output else None, quick=args.quick, workers=args.workers)
     return EXIT_OK
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of at least 1")
+    return value
+
+
+def cmd_sweep(args) -> int:
+    from .sweeps import parse_vary, sweep
+    if args.output is not None:
+        _check_output(Path(args.output))
+    rows = sweep(args.case, parse_vary(args.vary), set=_overrides(args.set), out=args.output, workers=args.workers,
+                 scheduler=args.scheduler, progress=not args.quiet)
+    failed = [r for r in rows if r["status"] != "ok"]
+    width = max(len(r["run"]) for r in rows)
+    for r in rows:
+        wall = f"{r['wall_s']:.2f} s" if isinstance(r.get("wall_s"), (int, float)) else "-"
+        print(f"{r['run']:<{width}}  {r['status']:<11} {wall}" + (f"  {r['message']}" if r.get("message") else ""))
+    out = Path(args.output) if args.output else None
+    print(f"{len(rows) - len(failed)} of {len(rows)} runs ok" + (f"; results in {out / 'results.csv'}" if out else ""))
+    return EXIT_FAILED if failed else EXIT_OK
 
 
 def cmd_bench(args) -> int:
@@ -243,13 +270,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run only this section (plate, tank or dambreak; repeatable); default all")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="set a case key in every tank and dam-break run (e.g. geometry.dx=0.0095)")
+    p.add_argument("--workers", type=_positive_int, metavar="N",
+                   help="worker processes of the local Dask cluster (default one per core)")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("study", help="the paper's parameter studies (plate: Figures 7 and 8)")
     p.add_argument("study_case", metavar="CASE", choices=("plate",))
     p.add_argument("-o", "--output", metavar="DIR")
     p.add_argument("--quick", action="store_true", help="coarse resolutions only")
+    p.add_argument("--workers", type=_positive_int, metavar="N",
+                   help="worker processes of the local Dask cluster (default one per core)")
     p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("sweep", help="run every combination of varied case keys on a Dask cluster")
+    p.add_argument("case", metavar="CASE", help="a built-in case name or a .toml case file")
+    p.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...",
+                   help="a case key and its values (repeatable: the runs are every combination)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="set a case key in every run")
+    p.add_argument("-o", "--output", metavar="DIR", help="sweep folder (default runs/sweep-<timestamp>)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, metavar="N",
+                       help="worker processes of the local cluster (default one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster of this scheduler")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
 
     # every option after `bench` goes to the benchmarks (`sphlab bench --help` lists them)
     p = sub.add_parser("bench", help="speed and scaling benchmarks (from a source folder)",

@@ -18,7 +18,6 @@ every tank and dam-break run. Output: ``OUT/reproduce.html`` (self-contained),
 
 from __future__ import annotations
 
-import inspect
 import math
 import time
 from pathlib import Path
@@ -29,8 +28,8 @@ import numpy as np
 from .io.atomic import atomic_path, atomic_write_json, atomic_write_text
 from .reference.paper import CITATION as PAPER_CITATION
 from .post.report import checks_table, esc, fmt, image, page, table, verdict_badge
+from .sweeps import dask_client
 
-PLATE_NPS = (50, 60, 70, 80, 90)
 TANK_RUNS = [(form, kernel) for form in ("modified", "standard") for kernel in ("cubic_spline", "quintic_spline")]
 DAMBREAK_HEIGHTS = (0.114, 0.228)  # m: the paper's two columns (n^2 = 1 and 2), width 0.114 m
 DAMBREAK_ALPHAS = (0.2, 0.3)
@@ -70,8 +69,8 @@ def _paper_x_exp() -> dict[tuple[int, float], dict[str, float]]:
     return out
 
 
-def _run(case: str, settings: dict[str, Any], out: Path, log: Callable[[str], None]) -> dict[str, Any]:
-    """Run one case; return the summary (or the failure), the checks and the CPU time."""
+def _run(case: str, settings: dict[str, Any], out: Path) -> dict[str, Any]:
+    """Run one case (on a worker); return the summary (or the failure), the checks and the CPU time."""
     from .cases import load_case
     from .runner import run
     from .simulation import Diverged
@@ -85,54 +84,39 @@ def _run(case: str, settings: dict[str, Any], out: Path, log: Callable[[str], No
         summary = {"case": case, "status": "diverged", "metrics": {}, "info": c.info, "message": str(exc)}
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     checks = check_summary({"case": case, **c.params}, summary)
-    log(f"  {out.name}: {summary.get('status')}, {wall:.1f} s")
     return {"settings": settings, "params": c.params, "summary": summary, "checks": checks, "cpu_s": cpu,
             "wall_s": wall, "run_dir": out}
 
 
+def _run_all(client, jobs: list[tuple[str, dict[str, Any], Path]], log: Callable[[str], None]) -> list[dict[str, Any]]:
+    """The runs ``jobs`` ((case, settings, folder) each) on the Dask cluster of ``client``, all at
+    once; their results in the jobs' order (each logged as it ends)."""
+    from distributed import as_completed
+    futures = {client.submit(_run, case, settings, out, pure=False): k for k, (case, settings, out) in enumerate(jobs)}
+    results: dict[int, dict[str, Any]] = {}
+    for future in as_completed(futures):
+        r = results[futures[future]] = future.result()
+        log(f"  {Path(r['run_dir']).name}: {r['summary'].get('status')}, {r['wall_s']:.1f} s")
+    return [results[k] for k in range(len(jobs))]
+
+
 # -- plate ---------------------------------------------------------------------------------------
-def plate_section(out: Path, quick: bool, log: Callable[[str], None]) -> dict[str, Any]:
-    """The plate study: the rows of :func:`sphlab.study.plate_study` (or, without that module,
-    the same runs made here) and its figures."""
-    try:
-        from .study import plate_study
-    except ImportError:
-        plate_study = None
-    if plate_study is not None:
-        kwargs: dict[str, Any] = {"quick": quick}
-        accepted = inspect.signature(plate_study).parameters
-        if "log" in accepted:
-            kwargs["log"] = lambda msg: log("  " + msg) if msg else None
-        if "snapshot_check" in accepted:
-            kwargs["snapshot_check"] = False
-        rows = plate_study(out, **kwargs)
-        figures = [out / n for n in ("error_vs_np.png", "cpu_time_vs_np.png") if (out / n).is_file()]
-        return {"rows": rows, "figures": figures}
-    from .kernels import KERNELS
-    kernels = ("cubic_spline", "quintic_spline") if quick else tuple(KERNELS)
-    nps = (20, 30) if quick else PLATE_NPS
-    rows = []
-    for kernel in kernels:
-        for n in nps:
-            r = _run("plate", {"geometry.np": n, "physics.kernel": kernel, "output.plots": False,
-                               "output.every": 1e3}, out / "runs" / f"layered-{kernel}-np{n}", log)
-            m, s = r["summary"].get("metrics", {}), r["summary"]
-            rows.append({"kernel": kernel, "virtual": "layered", "np": n, "max_abs_error": m.get("max_abs_error"),
-                         "max_abs_error_interior": m.get("max_abs_error_interior"), "cpu_s": r["cpu_s"],
-                         "wall_s": s.get("wall_s"), "stepping_s": s.get("stepping_s"), "steps": s.get("steps"),
-                         "t_steady": m.get("t_steady"), "status": s.get("status"), "run_dir": str(r["run_dir"])})
-    return {"rows": rows, "figures": []}
+def plate_section(out: Path, quick: bool, log: Callable[[str], None], client) -> dict[str, Any]:
+    """The plate study: the rows of :func:`sphlab.study.plate_study` and its figures."""
+    from .study import plate_study
+    rows = plate_study(out, quick=quick, log=lambda msg: log("  " + msg) if msg else None, snapshot_check=False,
+                       client=client)
+    figures = [out / n for n in ("error_vs_np.png", "cpu_time_vs_np.png") if (out / n).is_file()]
+    return {"rows": rows, "figures": figures}
 
 
 # -- tank ----------------------------------------------------------------------------------------
-def tank_section(out: Path, quick: bool, log: Callable[[str], None],
+def tank_section(out: Path, quick: bool, log: Callable[[str], None], client,
                  overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     base = {**(QUICK["tank"] if quick else FULL["tank"]), **(overrides or {})}
-    runs = []
-    for form, kernel in TANK_RUNS:
-        settings = {**base, "physics.pressure_form": form, "physics.kernel": kernel, **(overrides or {})}
-        runs.append(_run("tank", settings, out / f"{form}-{kernel}", log))
-    return {"runs": runs}
+    jobs = [("tank", {**base, "physics.pressure_form": form, "physics.kernel": kernel, **(overrides or {})},
+             out / f"{form}-{kernel}") for form, kernel in TANK_RUNS]
+    return {"runs": _run_all(client, jobs, log)}
 
 
 # -- dam break -----------------------------------------------------------------------------------
@@ -148,7 +132,7 @@ def _front_at(run: dict[str, Any], t: float) -> float | None:
     return 100.0 * float(np.interp(t, front["t"], front["x"]))
 
 
-def dambreak_section(out: Path, quick: bool, log: Callable[[str], None],
+def dambreak_section(out: Path, quick: bool, log: Callable[[str], None], client,
                      overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The paper preset for both columns at both alphas, and the default (modern) preset for both
     columns; Table III: x_exp, Martin & Moyce, the paper's x_SPH and sphlab's x with the paper's
@@ -156,7 +140,7 @@ def dambreak_section(out: Path, quick: bool, log: Callable[[str], None],
     from .reference.paper import percentage_difference
     base = QUICK["dambreak"] if quick else FULL["dambreak"]
     paper, exp = _paper_table3(), _paper_x_exp()
-    runs, rows = [], []
+    runs, rows, jobs = [], [], []
     plan = [("paper", height, alpha) for height in DAMBREAK_HEIGHTS for alpha in DAMBREAK_ALPHAS]
     plan += [("modern", height, None) for height in DAMBREAK_HEIGHTS]
     for preset, height, alpha in plan:
@@ -165,7 +149,8 @@ def dambreak_section(out: Path, quick: bool, log: Callable[[str], None],
             settings["physics.artificial_viscosity.alpha"] = alpha
         settings.update(overrides or {})
         name = f"h{height:g}-alpha{alpha:g}" if preset == "paper" else f"h{height:g}-{preset}"
-        r = _run("dambreak", settings, out / name, log)
+        jobs.append(("dambreak", settings, out / name))
+    for (preset, height, alpha), r in zip(plan, _run_all(client, jobs, log)):
         r["height"], r["preset"] = height, preset
         r["alpha"] = r["params"]["physics.artificial_viscosity.alpha"]
         runs.append(r)
@@ -434,11 +419,13 @@ def _dambreak_parts(out: Path, s: dict, dambreak: dict) -> list[str]:
 
 def reproduce(out: str | Path | None = None, quick: bool = False,
               log: Callable[[str], None] = print, sections: tuple[str, ...] | None = None,
-              overrides: dict[str, Any] | None = None) -> Path:
+              overrides: dict[str, Any] | None = None, client=None, workers: int | None = None) -> Path:
     """Rerun the paper's cases into ``out`` (default ``runs/reproduce-<timestamp>``) and write
     ``reproduce.html`` there; return its path. ``sections``: a subset of :data:`SECTIONS`
     (default all). ``overrides``: case keys set in every tank and dam-break run, after the
-    section's own settings (e.g. a coarser ``geometry.dx``); the page states them."""
+    section's own settings (e.g. a coarser ``geometry.dx``); the page states them. The runs go to
+    a Dask cluster (:func:`sphlab.sweeps.dask_client`: ``client``, else a LocalCluster of
+    ``workers`` single-core processes, default one per core)."""
     from .simulation import default_run_dir
     from .validate import Check
 
@@ -449,15 +436,16 @@ def reproduce(out: str | Path | None = None, quick: bool = False,
     mode = "quick" if quick else "full"
     log(f"sphlab reproduce ({mode}) -> {out}")
     plate = tank = dambreak = None
-    if "plate" in sections:
-        log("plate study")
-        plate = plate_section(out / "plate", quick, log)
-    if "tank" in sections:
-        log("tank")
-        tank = tank_section(out / "tank", quick, log, overrides)
-    if "dambreak" in sections:
-        log("dam break")
-        dambreak = dambreak_section(out / "dambreak", quick, log, overrides)
+    with dask_client(client, workers=workers) as client:  # every run on the cluster, as a sweep's
+        if "plate" in sections:
+            log("plate study")
+            plate = plate_section(out / "plate", quick, log, client)
+        if "tank" in sections:
+            log("tank")
+            tank = tank_section(out / "tank", quick, log, client, overrides)
+        if "dambreak" in sections:
+            log("dam break")
+            dambreak = dambreak_section(out / "dambreak", quick, log, client, overrides)
     wall = time.perf_counter() - wall0
     path = atomic_write_text(out / "reproduce.html", render(out, quick, plate, tank, dambreak, wall, sections,
                                                                   overrides))

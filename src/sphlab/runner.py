@@ -39,5 +39,11 @@ def resume(run_dir: str | Path, *, progress: bool = False, log=None) -> Result:
             summary = {}
         if isinstance(summary, dict) and summary.get("status") == "ok":
             return Result(run_dir, summary, load_case(run_dir / "case.toml"))
+    return resumed_simulation(run_dir, progress=progress, log=log).run()
+
+
+def resumed_simulation(run_dir: str | Path, *, progress: bool = False, log=None) -> Simulation:
+    """The simulation that continues the run in ``run_dir`` from its newest checkpoint, with its outputs."""
+    run_dir = Path(run_dir)
     return Simulation.from_run_dir(run_dir, progress=progress, log=log,
-                                   outputs=lambda case: CaseOutputs(case, run_dir)).run()
+                                   outputs=lambda case: CaseOutputs(case, run_dir))

@@ -41,6 +41,7 @@ from .io.atomic import atomic_write_json, atomic_write_text
 from .kernels import KERNELS
 from .runner import run
 from .simulation import Diverged, default_run_dir
+from .sweeps import dask_client
 
 KERNEL_NAMES = tuple(KERNELS)
 """The five kernels of the paper's Table 1."""
@@ -78,8 +79,15 @@ def _warm_up(kernel: str) -> None:
     scheme.advance(particles, 0.0, 1.0, 2)
 
 
-def _run_one(kernel: str, arrangement: str, n: int, run_dir: Path,
+def _warm_up_all(kernels: list[str]) -> None:
+    for kernel in kernels:
+        _warm_up(kernel)
+
+
+def _run_one(kernel: str, arrangement: str, n: int, run_dir: str | Path,
              overrides: dict[str, Any]) -> dict[str, Any]:
+    """One run of the study (on a worker), its row."""
+    run_dir = Path(run_dir)
     values = {"geometry.np": n, "physics.kernel": kernel, "boundary.virtual": arrangement,
               "output.plots": False, "output.vtk": False, "output.every": STUDY_OUTPUT_EVERY}
     values.update(overrides)
@@ -263,14 +271,17 @@ def _snapshot_check(kernel: str, arrangement: str, n: int, baseline: dict[str, A
 def plate_study(out_dir: str | Path | None = None, quick: bool = False,
                 kernels: Iterable[str] | None = None, nps: Iterable[int] | None = None,
                 arrangements: Iterable[str] = ARRANGEMENTS, *, overrides: dict[str, Any] | None = None,
-                snapshot_check: bool = True, log: Callable[[str], None] = print) -> list[dict[str, Any]]:
+                snapshot_check: bool = True, log: Callable[[str], None] = print, client=None,
+                workers: int | None = None) -> list[dict[str, Any]]:
     """The paper's plate study (Figures 7 and 8): every kernel x np x arrangement to steady state.
 
     ``kernels`` default to all five (``quick``: cubic and quintic spline), ``nps`` to the paper's
     50 to 90 (``quick``: 20 and 30), ``arrangements`` to both (``"contour"``, the paper's, and
     ``"layered"``). ``overrides`` are further case keys for every run (e.g. ``{"steady.tol": 0.05}``).
     ``snapshot_check`` repeats the first run with the plate's default snapshot interval and
-    reports what the snapshots cost. Writes ``study.csv``, ``study.json`` and the two figures
+    reports what the snapshots cost. The runs go to a Dask cluster, as a sweep's do
+    (:func:`sphlab.sweeps.dask_client`: ``client``, else a LocalCluster of ``workers`` single-core
+    processes, default one per core); each run's times are its own worker's. Writes ``study.csv``, ``study.json`` and the two figures
     into ``out_dir`` (default ``runs/study-plate-<timestamp>``); prints a table; returns the rows
     (dicts with the keys of :data:`COLUMNS`, plus ``run_dir``).
     """
@@ -301,28 +312,33 @@ def plate_study(out_dir: str | Path | None = None, quick: bool = False,
         log(f"  quick: coarse resolutions and {len(kernels)} kernel(s); the paper's study is np "
             f"{', '.join(map(str, PAPER_NPS))} with all five kernels")
     log(f"  output: {out_dir}")
-
-    for k in kernels:
-        _warm_up(k)
-
     rows: list[dict[str, Any]] = []
     info: dict[str, Any] = {"study": "plate", "mode": mode, "kernels": list(kernels), "nps": list(nps),
                             "arrangements": list(arrangements), "settings": settings,
                             "stop": stop, "columns": list(COLUMNS), "rows": rows}
-    for arrangement in arrangements:
-        for kernel in kernels:
-            for n in nps:
-                run_dir = out_dir / "runs" / f"{arrangement}-{kernel}-np{n}"
-                row = _run_one(kernel, arrangement, n, run_dir, overrides)
-                row["run_dir"] = str(run_dir)
-                rows.append(row)
-                log(f"  {arrangement:<8} {kernel:<15} np {n:>3}: {_fmt(row.get('steps'), 'd')} steps, "
-                    f"max error {_fmt(row.get('max_abs_error'), '.4g')} °C, "
-                    f"{_fmt(row.get('wall_s'), '.2f')} s ({row['status']})")
-                atomic_write_text(out_dir / "study.csv", _csv_text(rows))
-                atomic_write_json(out_dir / "study.json", info)
+    from distributed import as_completed
+    plan = [(arrangement, kernel, n) for arrangement in arrangements for kernel in kernels for n in nps]
+    with dask_client(client, workers=workers) as client:
+        info["workers"] = len(client.scheduler_info().get("workers", {}))
+        log(f"  {len(plan)} runs on {info['workers']} Dask worker(s), one core each")
+        client.run(_warm_up_all, list(kernels))  # every worker loads the kernels before any timed run
+        futures = {client.submit(_run_one, kernel, arrangement, n, str(out_dir / "runs" / f"{arrangement}-{kernel}-np{n}"),
+                                 overrides, pure=False): (arrangement, kernel, n) for arrangement, kernel, n in plan}
+        done: dict[tuple, dict[str, Any]] = {}
+        for future in as_completed(futures):
+            arrangement, kernel, n = futures[future]
+            row = future.result()
+            row["run_dir"] = str(out_dir / "runs" / f"{arrangement}-{kernel}-np{n}")
+            done[futures[future]] = row
+            rows[:] = [done[key] for key in plan if key in done]  # in the plan's order
+            log(f"  {arrangement:<8} {kernel:<15} np {n:>3}: {_fmt(row.get('steps'), 'd')} steps, "
+                f"max error {_fmt(row.get('max_abs_error'), '.4g')} °C, "
+                f"{_fmt(row.get('wall_s'), '.2f')} s ({row['status']})")
+            atomic_write_text(out_dir / "study.csv", _csv_text(rows))
+            atomic_write_json(out_dir / "study.json", info)
 
     if snapshot_check and rows[0].get("wall_s") is not None:
+        _warm_up(rows[0]["kernel"])  # this process times the check: its kernels are loaded first
         with tempfile.TemporaryDirectory(prefix="snapshot-check-", dir=out_dir) as tmp:
             check = _snapshot_check(rows[0]["kernel"], rows[0]["virtual"], rows[0]["np"], rows[0],
                                     Path(tmp), overrides)

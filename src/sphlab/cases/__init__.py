@@ -27,11 +27,10 @@ def builtin_cases() -> dict[str, CaseDefinition]:
     return CASES
 
 
-def load_case(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> Case:
-    """Build a case from a built-in name or a TOML file, with dotted-key ``overrides``.
-
-    >>> case = load_case("plate", overrides={"geometry.np": 30})
-    """
+def resolve_case(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> tuple[CaseDefinition, dict]:
+    """The case definition and its checked parameters (defaults, preset, the file's values, then
+    ``overrides``), from a built-in name or a TOML file, without building the case (one-line
+    CaseError for a bad key or value)."""
     cases = builtin_cases()
     values: dict[str, Any] = {}
     text = str(name_or_path)
@@ -50,7 +49,15 @@ def load_case(name_or_path: str | Path, overrides: dict[str, Any] | None = None)
         raise CaseError(f"unknown case {text!r}; expected one of {', '.join(cases)} or a .toml file")
     values.update(overrides or {})
     values.pop("case", None)
-    params = definition.resolve(values)
+    return definition, definition.resolve(values)
+
+
+def load_case(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> Case:
+    """Build a case from a built-in name or a TOML file, with dotted-key ``overrides``.
+
+    >>> case = load_case("plate", overrides={"geometry.np": 30})
+    """
+    definition, params = resolve_case(name_or_path, overrides)
     try:
         # extreme values may overflow while the particles are laid out; the run checks the
         # initial state (finite, inside the domain) before any work, so no warning is needed here

@@ -9,10 +9,13 @@ import numpy as np
 
 from ..boundaries import WALL_MODELS, wall_layers, wall_line
 from ..config import CaseError, Param
-from ..schemes.fluid import DENSITY_DIFFUSION, INTEGRATORS, FluidParams
+from ..integrators import INTEGRATORS
+from ..schemes.fluid import DENSITY_DIFFUSION
 from ..kernels import get_kernel
 from ..particles import VIRTUAL, WALL
 from ..physics.eos import tait_b, tait_c0
+from ..physics.models import (CSPM, ArtificialViscosity, DensityDiffusion, FluidModel, FreeSurface,
+                              LaminarViscosity, Smoothing, TaitEOS, TimeStepping, Walls)
 
 FLUID_SCHEMA: dict[str, Param] = {
     "physics.rho0": Param(1000.0, "Reference density.", low=0.0, low_open=True, unit="kg/m^3"),
@@ -109,32 +112,30 @@ def lennard_jones_radius(params: dict[str, Any], dx: float) -> float:
     return 0.5 * dx if value == "auto" else float(value)
 
 
-def fluid_params(params: dict[str, Any], *, dx: float, height: float, gravity: float,
-                 h_over_dx: float = 1.2) -> tuple[FluidParams, Any]:
-    """FluidParams and the kernel for a fluid case of particle spacing dx and water height H."""
+def fluid_model(params: dict[str, Any], *, dx: float, height: float, gravity: float,
+                h_over_dx: float = 1.2) -> tuple[FluidModel, Any]:
+    """The models (:class:`~sphlab.physics.models.FluidModel`) and the kernel of a fluid case of
+    particle spacing dx and water height H, from its parameters."""
     kernel = get_kernel(params["physics.kernel"])
     h = support_dx(params, kernel, h_over_dx) * dx / kernel.support
     c0, b = eos_constants(params, height)
-    prm = FluidParams(
-        h=h, support_radius=kernel.radius(h), rho0=params["physics.rho0"], b=b, gamma=params["physics.gamma"], c0=c0,
-        gx=0.0, gy=-gravity, mu=params["physics.nu"] * params["physics.rho0"],
-        alpha=params["physics.artificial_viscosity.alpha"], beta=params["physics.artificial_viscosity.beta"],
-        delta=params["physics.density_diffusion_delta"],
-        delta_form=DENSITY_DIFFUSION[params["physics.density_diffusion"]],
-        cspm_density=int(params["physics.cspm"]), cspm_gradient=int(params["physics.cspm"]),
-        cspm_threshold=params["physics.cspm_threshold"],
-        free_surface_zero_pressure=int(params["free_surface.zero_pressure"]),
-        fluid_pass=int(params["physics.cspm"] or params["free_surface.zero_pressure"]),
-        free_surface_threshold=params["free_surface.threshold"],
-        wall_model=WALL_MODELS[params["boundary.wall_model"]],
-        lj_d=lennard_jones_strength(params, height), lj_r0=lennard_jones_radius(params, dx),
-        restitution=params["boundary.restitution"], cfl=params["time.cfl"],
-        integrator=INTEGRATORS[params["time.integrator"]],
-        zero_negative_pressure=int(params["physics.negative_pressure"] == "zero"),
+    rho0 = params["physics.rho0"]
+    model = FluidModel(
+        smoothing=Smoothing(h, kernel.radius(h)),
+        eos=TaitEOS(rho0, b, params["physics.gamma"], c0, params["physics.negative_pressure"]),
+        gravity=(0.0, -gravity),
+        artificial_viscosity=ArtificialViscosity(params["physics.artificial_viscosity.alpha"],
+                                                 params["physics.artificial_viscosity.beta"]),
+        laminar_viscosity=LaminarViscosity(params["physics.nu"] * rho0),
+        density_diffusion=DensityDiffusion(params["physics.density_diffusion"],
+                                           params["physics.density_diffusion_delta"]),
+        cspm=CSPM(params["physics.cspm"], params["physics.cspm"], params["physics.cspm_threshold"]),
+        free_surface=FreeSurface(params["free_surface.zero_pressure"], params["free_surface.threshold"]),
+        walls=Walls(params["boundary.wall_model"], lennard_jones_strength(params, height),
+                    lennard_jones_radius(params, dx), params["boundary.restitution"]),
+        time_stepping=TimeStepping(params["time.integrator"], params["time.cfl"]),
     )
-    if prm.delta_form == 0:
-        prm = prm._replace(delta=0.0)
-    return prm, kernel
+    return model, kernel
 
 
 def box_walls(params: dict[str, Any], *, length: float, wall_height: float, dx: float, top: bool):

@@ -34,6 +34,13 @@ def invert_2x2(m00, m01, m10, m11):
     return m11 * inv, -m01 * inv, -m10 * inv, m00 * inv
 
 
+@jit(inline=True)
+def cspm_moment_ab(volume_b, gw0, gw1, rx, ry):
+    """One pair of the CSPM moment matrix M_ij = sum_b V_b d_i W_ab (x_b - x_a)_j
+    (Chen, Beraun & Carney 1999), with x_b - x_a = -r_ab: returns (M00, M01, M10, M11) of the pair."""
+    return -(volume_b * gw0 * rx), -(volume_b * gw0 * ry), -(volume_b * gw1 * rx), -(volume_b * gw1 * ry)
+
+
 @jit()
 def cspm_gradient(x, f, volume, h, w, dwdr, a, neighbours):
     """CSPM gradient of the field ``f`` at particle ``a`` over the listed ``neighbours``:
@@ -49,11 +56,11 @@ def cspm_gradient(x, f, volume, h, w, dwdr, a, neighbours):
         gw0 = f_over_r * r0
         gw1 = f_over_r * r1
         vb = volume[b]
-        # M_ij = sum_b V_b d_i W_ab (x_b - x_a)_j, and x_b - x_a = -r_ab
-        m00 -= vb * gw0 * r0
-        m01 -= vb * gw0 * r1
-        m10 -= vb * gw1 * r0
-        m11 -= vb * gw1 * r1
+        d00, d01, d10, d11 = cspm_moment_ab(vb, gw0, gw1, r0, r1)
+        m00 += d00
+        m01 += d01
+        m10 += d10
+        m11 += d11
         df = f[b] - f[a]
         g0 += vb * df * gw0
         g1 += vb * df * gw1

@@ -33,16 +33,18 @@ import numpy as np
 from numba import literally
 
 from .._jit import ThreadChooser, call_with_literals, jit, prange, threads_for
-from ..boundaries import WALL_ADAMI, adami_wall_pressure, lennard_jones_ab, reflect_off_planes
+from ..boundaries import WALL_ADAMI, WALL_MODELS, adami_wall_pressure, lennard_jones_ab, reflect_off_planes
 from ..integrators import INTEGRATORS, drift_kick, stable_step, symplectic_corrector  # noqa: F401
 from ..kernels import Kernel, kernel_dwdr, kernel_w
 from ..neighbours import REACH, CellGrid, block_row, cell_index
 from ..particles import FLUID, VIRTUAL, WALL, Particles
 from ..physics.continuity import continuity_ab, density_diffusion_ab
-from ..physics.correction import invert_2x2
+from ..physics.correction import cspm_moment_ab, invert_2x2
 from ..physics.energy import energy_rate_ab, inv_r2_eta2
 from ..physics.eos import pressure_from_modified, tait_density, tait_pressure
-from ..physics.momentum import pressure_ab
+from ..physics.models import FluidModel
+from ..physics.free_surface import div_r_ab
+from ..physics.momentum import cspm_pressure_acceleration, momentum_ab
 from ..physics.viscosity import monaghan_pi_ab, morris_viscosity_ab
 from .base import Scheme
 
@@ -89,8 +91,9 @@ def near_buffer(near, most_in_cell, n):
 
 
 class FluidParams(NamedTuple):
-    """Constants of the compiled loops (SI units; flags are 0/1, choices are small integers
-    resolved at set-up)."""
+    """The models of a :class:`~sphlab.physics.models.FluidModel` flattened for the compiled loops
+    (Numba's parallel loops take a flat tuple of scalars): SI units, flags 0/1, the choices as
+    the small integers of their tables. Made by :meth:`of`; fields as the groups name them."""
 
     h: float
     support_radius: float
@@ -99,25 +102,45 @@ class FluidParams(NamedTuple):
     gamma: float
     c0: float
     gx: float
-    gy: float  # gravity (m/s^2); zero in the modified-pressure form, where it is in the pressure
-    mu: float  # dynamic viscosity (Pa s); 0 = inviscid
+    gy: float
+    mu: float
     alpha: float
     beta: float
     delta: float
     delta_form: int  # DENSITY_DIFFUSION code
     cspm_density: int
     cspm_gradient: int
-    cspm_threshold: float  # CSPM gradient where sum_b V_b W_ab is below this (truncated kernel)
+    cspm_threshold: float
     free_surface_zero_pressure: int
-    fluid_pass: int  # 1: the boundary pass also visits fluid particles (needed by CSPM, free surface)
-    free_surface_threshold: float  # free surface where div r < threshold (2 in the bulk, in 2D)
-    wall_model: int
+    fluid_pass: int  # 1: the fluid sums are made each evaluation (needed by CSPM, free surface)
+    free_surface_threshold: float
+    wall_model: int  # WALL_MODELS code
     lj_d: float
     lj_r0: float
     restitution: float
     cfl: float
-    integrator: int
+    integrator: int  # INTEGRATORS code
     zero_negative_pressure: int = 0  # 1: p = max(p, 0) for the fluid (no tension)
+
+    @classmethod
+    def of(cls, model: FluidModel) -> "FluidParams":
+        """The compiled form of ``model`` (every number a float, every flag and choice an int,
+        so that every case compiles the same specialisations)."""
+        sm, eos, av, dd = model.smoothing, model.eos, model.artificial_viscosity, model.density_diffusion
+        cspm, fs, walls, ts = model.cspm, model.free_surface, model.walls, model.time_stepping
+        form = DENSITY_DIFFUSION[dd.form]
+        return cls(
+            h=float(sm.h), support_radius=float(sm.support_radius), rho0=float(eos.rho0), b=float(eos.b),
+            gamma=float(eos.gamma), c0=float(eos.c0), gx=float(model.gravity[0]), gy=float(model.gravity[1]),
+            mu=float(model.laminar_viscosity.mu), alpha=float(av.alpha), beta=float(av.beta),
+            delta=float(dd.delta) if form else 0.0, delta_form=form, cspm_density=int(cspm.density),
+            cspm_gradient=int(cspm.gradient), cspm_threshold=float(cspm.threshold),
+            free_surface_zero_pressure=int(fs.zero_pressure),
+            fluid_pass=int(cspm.density or cspm.gradient or fs.zero_pressure),
+            free_surface_threshold=float(fs.threshold), wall_model=WALL_MODELS[walls.model],
+            lj_d=float(walls.lj_d), lj_r0=float(walls.lj_r0), restitution=float(walls.restitution),
+            cfl=float(ts.cfl), integrator=INTEGRATORS[ts.integrator],
+            zero_negative_pressure=int(eos.negative_pressure == "zero"))
 
 
 # -- the sorted state --------------------------------------------------------------------------
@@ -176,6 +199,45 @@ class Work(NamedTuple):
     identity: np.ndarray  # 0, 1, ..., n - 1: the particles' own order
     near: np.ndarray  # (threads, width) neighbour lists of the pair loops, one row per thread
     most_in_cell: np.ndarray  # (1,) the most particles in one cell (bounds a block's candidates)
+
+
+class ParticleArrays(NamedTuple):
+    """The particles' own arrays (in their own order, the index order) and the rates of the latest
+    evaluation, as the compiled calls take them."""
+
+    x: np.ndarray
+    v: np.ndarray
+    rho: np.ndarray
+    p: np.ndarray
+    m: np.ndarray
+    e: np.ndarray
+    kind: np.ndarray
+    free_surface: np.ndarray
+    acc: np.ndarray
+    drho: np.ndarray
+    de: np.ndarray
+    div_r: np.ndarray
+
+
+class GridShape(NamedTuple):
+    """The cell grid's geometry: the corner of its first cell (m), the cell size (m), the counts."""
+
+    origin: np.ndarray
+    cell_size: float
+    nx: int
+    ny: int
+
+
+class Span(NamedTuple):
+    """What one compiled call is asked for: from ``t0`` up to ``max_steps`` steps or to ``t_stop``
+    (s), with the step ``dt_fixed`` (0: the CFL step); ``rates_ready``: the latest rates are those
+    of the state (the predictor-corrector reuses them)."""
+
+    t0: float
+    t_stop: float
+    max_steps: int
+    dt_fixed: float
+    rates_ready: bool
 
 
 NEAR_WIDTH = 256  # candidates per block the neighbour lists hold without a wider buffer (~40 usual)
@@ -356,13 +418,14 @@ def fluid_moments_pass(x, rho, m, kind, cell, cell_start, nx, kernel, prm, fluid
             f = kernel_dwdr(kernel, r, h) / max(r, 1e-12 * h)
             gw0 = f * rx
             gw1 = f * ry
-            div -= vb * (rx * gw0 + ry * gw1)  # div r = sum_b V_b (x_b - x_a) . grad_w_ab
-            sum_w += vb * wab
-            sum_mw += m[b] * wab
-            m00 -= vb * gw0 * rx  # M_ij = sum_b V_b d_i W_ab (x_b - x_a)_j
-            m01 -= vb * gw0 * ry
-            m10 -= vb * gw1 * rx
-            m11 -= vb * gw1 * ry
+            div += div_r_ab(vb, rx, ry, gw0, gw1)  # Lee et al. (2008)
+            sum_w += vb * wab  # Shepard sum
+            sum_mw += m[b] * wab  # CSPM density numerator (Chen et al. 1999, eq. 12)
+            d00, d01, d10, d11 = cspm_moment_ab(vb, gw0, gw1, rx, ry)
+            m00 += d00
+            m01 += d01
+            m10 += d10
+            m11 += d11
         div_r[a] = div
         shepard[a] = sum_w
         rho_cspm[a] = sum_mw / sum_w
@@ -451,7 +514,7 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
                                       WALL if lj_walls else -1, False, row)
         drho_a = 0.0
         de_a = 0.0
-        gp0 = 0.0  # CSPM: sum_b V_b (p_b - p_a) grad_w_ab
+        gp0 = 0.0  # CSPM: q_a = sum_b V_b (p_b - p_a) grad_w_ab
         gp1 = 0.0
         for k in range(count):
             b = row[k]
@@ -476,22 +539,22 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
                                                          hydro, prm.delta, h, prm.c0)
             pi_ab = monaghan_pi_ab(vx * rx + vy * ry, inv_eta, h, prm.c0, 0.5 * (rho_a + rho_b),
                                    prm.alpha, prm.beta)  # eq. (8)
-            if use_cspm:
-                s_ab = m_b * pi_ab
-                gp0 += volume[b] * (p[b] - p_a) * gw0
-                gp1 += volume[b] * (p[b] - p_a) * gw1
-            else:
-                s_ab = pressure_ab(m_b, pr_a, p_rho2[b], pi_ab)  # eq. (4)
+            s_ab, q_ab = momentum_ab(m_b, pr_a, p_rho2[b], pi_ab, use_cspm, volume[b], p_a, p[b])  # eq. (4)
             acc0 -= s_ab * gw0
             acc1 -= s_ab * gw1
+            if use_cspm:
+                gp0 += q_ab * gw0
+                gp1 += q_ab * gw1
             if (terms & TERM_VISCOSITY) != 0:
                 k_visc = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, rx * gw0 + ry * gw1, inv_eta)
                 acc0 += k_visc * vx
                 acc1 += k_visc * vy
             de_a += energy_rate_ab(m_b, pr_a, p_rho2[b], pi_ab, v_dot_gw)  # eq. (5)
-        if use_cspm:  # CSPM pressure gradient: -M^{-1} sum_b V_b (p_b - p_a) grad_w_ab / rho_a
-            acc0 -= (cspm_inv[a, 0] * gp0 + cspm_inv[a, 1] * gp1) / rho_a
-            acc1 -= (cspm_inv[a, 2] * gp0 + cspm_inv[a, 3] * gp1) / rho_a
+        if use_cspm:  # eq. (4) with the CSPM pressure gradient
+            da0, da1 = cspm_pressure_acceleration(cspm_inv[a, 0], cspm_inv[a, 1], cspm_inv[a, 2], cspm_inv[a, 3],
+                                                  gp0, gp1, rho_a)
+            acc0 += da0
+            acc1 += da1
         acc0 += prm.gx  # gravity, eq. (4)
         acc1 += prm.gy
         drho[a] = drho_a
@@ -501,13 +564,14 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
 
 
 @jit()
-def sort_into(src, dst, w, grid_origin, cell_size, nx, ny, prm, reset_walls=True):
+def sort_into(src, dst, w, grid, prm, reset_walls=True):
     """Sort the state ``src`` into ``dst`` by (cell, index), with the equation of state and the
     per-particle factors; returns the lengths of the fluid and wall lists."""
     adami = prm.wall_model == WALL_ADAMI
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
-    n_fluid, n_wall = sort_by_cell(src.x, src.kind, src.index, grid_origin, cell_size, nx, ny, adami, w.cell_of, w.cell_start, w.fluid_start,
-                                   w.fill, w.perm, w.fluid_list, w.wall_list, w.most_in_cell)
+    n_fluid, n_wall = sort_by_cell(src.x, src.kind, src.index, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
+                                   w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
+                                   w.most_in_cell)
     gather_state(w.perm, w.cell_of, src.x, src.v, src.rho, src.e, src.p, src.m, src.x_start, src.v_start, src.rho_start,
                  src.e_start, src.acc, src.drho, src.de, src.kind, src.index, src.free_surface,
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
@@ -536,16 +600,16 @@ def evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes):
 
 
 @jit()
-def sort_particles_into(x, v, rho, e, p, m, kind, free_surface, acc, drho, de, dst, w, grid_origin, cell_size,
-                        nx, ny, prm, reset_walls=True):
-    """:func:`sort_into` from the particles' own arrays (in their own order, which is the index
-    order) and the latest rates: the state at the start of a compiled call."""
+def sort_particles_into(own, dst, w, grid, prm, reset_walls=True):
+    """:func:`sort_into` from the particles' own arrays ``own`` (:class:`ParticleArrays`, in the
+    index order) and the latest rates: the state at the start of a compiled call."""
     adami = prm.wall_model == WALL_ADAMI
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
-    n_fluid, n_wall = sort_by_cell(x, kind, w.identity, grid_origin, cell_size, nx, ny, adami, w.cell_of,
-                                   w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
+    n_fluid, n_wall = sort_by_cell(own.x, own.kind, w.identity, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
+                                   w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
                                    w.most_in_cell)
-    gather_state(w.perm, w.cell_of, x, v, rho, e, p, m, x, v, rho, e, acc, drho, de, kind, w.identity, free_surface,
+    gather_state(w.perm, w.cell_of, own.x, own.v, own.rho, own.e, own.p, own.m, own.x, own.v, own.rho, own.e, own.acc,
+                 own.drho, own.de, own.kind, w.identity, own.free_surface,
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
                  dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
                  clamp, reset_walls)
@@ -573,9 +637,11 @@ def store_state(index, s_x, s_v, s_rho, s_e, s_p, s_free_surface, s_acc, s_drho,
 
 
 @jit()
-def store(s, w, x, v, rho, e, p, kind, free_surface, acc, drho, de, div_r, prm):
+def store(s, w, own, prm):
+    """The sorted state ``s`` back into the particles' arrays ``own``."""
     store_state(s.index, s.x, s.v, s.rho, s.e, s.p, s.free_surface, s.acc, s.drho, s.de, w.div_r,
-                x, v, rho, e, p, kind, free_surface, acc, drho, de, div_r, prm)
+                own.x, own.v, own.rho, own.e, own.p, own.kind, own.free_surface, own.acc, own.drho, own.de, own.div_r,
+                prm)
 
 
 @jit(parallel=True)
@@ -591,35 +657,37 @@ def copy_start_of_step(x, v, rho, e, x_start, v_start, rho_start, e_start, fluid
 
 
 @jit()
-def advance_fluid(x, v, rho, p, m, e, kind, free_surface, acc_out, drho_out, de_out, div_r_out,
-                  grid_origin, cell_size, nx, ny, kernel, terms, prm, s, s2, w, planes,
-                  t0, t_stop, max_steps, dt_fixed, rates_ready):
-    """Advance up to ``max_steps`` steps or to ``t_stop``; returns (steps, t, last dt, min dt).
+def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span):
+    """Advance the particles ``own`` (:class:`ParticleArrays`) by the steps ``span`` asks for
+    (:class:`Span`); returns (steps, t, last dt, min dt). ``s``, ``s2``: the sorted state and the
+    buffer it is sorted into; ``w``: the work arrays; ``planes``: the collision planes.
 
     Integrators (``prm.integrator``): 0 forward Euler (the paper's), 1 symplectic Euler (kick
     then drift), 2 symplectic position Verlet (second order, two evaluations per step), 3 the
     predictor-corrector (second order, one evaluation per step: the predictor reuses the rates
-    of the previous step's evaluation, which ``rates_ready`` says exist in ``acc_out`` ...).
+    of the previous step's evaluation, which ``span.rates_ready`` says exist in ``own.acc`` ...).
     Every evaluation starts with a sort of the particles by cell.
     """
     literally(kernel)
     literally(terms)
     steps = 0
-    t = t0
-    dt = dt_fixed
+    t = span.t0
+    t_stop = span.t_stop
+    max_steps = span.max_steps
+    dt = span.dt_fixed
     dt_min = np.inf
-    n_fluid, n_wall = sort_particles_into(x, v, rho, e, p, m, kind, free_surface, acc_out, drho_out, de_out, s, w,
-                                          grid_origin, cell_size, nx, ny, prm)
+    nx = grid.nx
+    n_fluid, n_wall = sort_particles_into(own, s, w, grid, prm)
     one_stage = prm.integrator <= 1
-    if prm.integrator == 3 and not rates_ready and steps < max_steps and t_stop - t > 1e-12:
+    if prm.integrator == 3 and not span.rates_ready and steps < max_steps and t_stop - t > 1e-12:
         evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)  # rates at the initial state
     while steps < max_steps and t_stop - t > 1e-12:
         if one_stage or prm.integrator == 2:
             if steps > 0:
-                n_fluid, n_wall = sort_into(s, s2, w, grid_origin, cell_size, nx, ny, prm)
+                n_fluid, n_wall = sort_into(s, s2, w, grid, prm)
                 s, s2 = s2, s
             evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
-        if dt_fixed <= 0.0:
+        if span.dt_fixed <= 0.0:
             dt = stable_step(s.v, s.acc, s.kind, prm, prm.mu)
         dt = min(dt, t_stop - t)
         dt_min = min(dt_min, dt)
@@ -635,7 +703,7 @@ def advance_fluid(x, v, rho, p, m, e, kind, free_surface, acc_out, drho_out, de_
                        n_fluid, 0.5 * dt, 0.5 * dt, False)
             if planes.shape[0] > 0:
                 reflect_off_planes(s.x, s.v, s.kind, planes, prm.restitution)
-            n_fluid, n_wall = sort_into(s, s2, w, grid_origin, cell_size, nx, ny, prm)
+            n_fluid, n_wall = sort_into(s, s2, w, grid, prm)
             s, s2 = s2, s
             evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
             symplectic_corrector(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, s.acc, s.drho, s.de,
@@ -644,42 +712,39 @@ def advance_fluid(x, v, rho, p, m, e, kind, free_surface, acc_out, drho_out, de_
             reflect_off_planes(s.x, s.v, s.kind, planes, prm.restitution)
         steps += 1
         t += dt  # the same sequence of additions however the steps are split between calls
-    store(s, w, x, v, rho, e, p, kind, free_surface, acc_out, drho_out, de_out, div_r_out, prm)
+    store(s, w, own, prm)
     return steps, t, dt, dt_min
 
 
 @jit()
-def evaluate_once(x, v, rho, p, m, e, kind, free_surface, acc_out, drho_out, de_out, grid_origin, cell_size,
-                  nx, ny, kernel, terms, prm, s, w, planes, shepard_out, rho_cspm_out, cspm_inv_out,
-                  div_r_out, moments):
-    """One rate evaluation at the particles' state, results in the particles' order (for tests
-    and the free-surface flags of snapshots). ``moments``: only the fluid sums (div r, CSPM)."""
+def evaluate_once(own, grid, kernel, terms, prm, s, w, planes, shepard_out, rho_cspm_out, cspm_inv_out, moments):
+    """One rate evaluation at the particles' state ``own``, results in the particles' order (for
+    tests and the free-surface flags of snapshots). ``moments``: only the fluid sums (div r, CSPM)."""
     literally(kernel)
     literally(terms)
-    n_fluid, n_wall = sort_particles_into(x, v, rho, e, p, m, kind, free_surface, acc_out, drho_out, de_out, s, w,
-                                          grid_origin, cell_size, nx, ny, prm, not moments)
+    n_fluid, n_wall = sort_particles_into(own, s, w, grid, prm, not moments)
     if moments:
         near = near_buffer(w.near, w.most_in_cell, s.x.shape[0])
-        fluid_moments_pass(s.x, s.rho, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
+        fluid_moments_pass(s.x, s.rho, s.m, s.kind, s.cell, w.cell_start, grid.nx, kernel, prm, w.fluid_list,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
     else:
-        evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
+        evaluate(s, w, n_fluid, n_wall, grid.nx, kernel, terms, prm, planes)
     for k in range(s.x.shape[0]):
         a = s.index[k]
         if s.kind[k] == FLUID:  # the fluid sums exist for the fluid only
             shepard_out[a] = w.shepard[k]
             rho_cspm_out[a] = w.rho_cspm[k]
-            div_r_out[a] = w.div_r[k]
+            own.div_r[a] = w.div_r[k]
             for j in range(4):
                 cspm_inv_out[a, j] = w.cspm_inv[k, j]
         if not moments:
-            rho[a] = s.rho[k]
-            p[a] = s.p[k]
-            free_surface[a] = s.free_surface[k]
-            drho_out[a] = s.drho[k]
-            de_out[a] = s.de[k]
-            for d in range(x.shape[1]):
-                acc_out[a, d] = s.acc[k, d]
+            own.rho[a] = s.rho[k]
+            own.p[a] = s.p[k]
+            own.free_surface[a] = s.free_surface[k]
+            own.drho[a] = s.drho[k]
+            own.de[a] = s.de[k]
+            for d in range(own.x.shape[1]):
+                own.acc[a, d] = s.acc[k, d]
 
 
 TERM_LENNARD_JONES = 1
@@ -701,7 +766,7 @@ class WeaklyCompressible(Scheme):
     """Weakly compressible SPH scheme (paper Table 2)."""
 
     kernel: Kernel
-    params: FluidParams
+    model: FluidModel
     domain: tuple  # (lower, upper) box of the cell grid (m)
     search: str = "grid"
     planes: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
@@ -714,8 +779,11 @@ class WeaklyCompressible(Scheme):
 
     def __post_init__(self) -> None:
         """The run-time state, made by :meth:`prepare` (once the particles are known) and
-        :meth:`set_dt`."""
+        :meth:`set_dt`; the model in its compiled form."""
+        self.params = FluidParams.of(self.model)
         self.grid: CellGrid | None = None
+        self.grid_shape: GridShape | None = None  # its geometry, as the compiled calls take it
+        self._own: ParticleArrays | None = None  # the arrays of the latest call (own_arrays)
         self.terms = 0  # the optional terms compiled in (terms_of)
         self.state: SortedState | None = None  # the particles in cell order ...
         self.state2: SortedState | None = None  # ... and the buffer they are sorted into
@@ -735,6 +803,7 @@ class WeaklyCompressible(Scheme):
         n = particles.n
         self.grid = CellGrid.for_box(self.domain[0], self.domain[1], self.kernel.radius(self.params.h),
                                      n, self.search, bins=False)  # the compiled calls sort into self.work
+        self.grid_shape = GridShape(self.grid.origin, self.grid.cell_size, self.grid.nx, self.grid.ny)
         self.terms = terms_of(self.params, bool(np.any(particles.kind == WALL)))
         self.state = sorted_state(n, particles.dim)
         self.state2 = sorted_state(n, particles.dim)
@@ -792,17 +861,23 @@ class WeaklyCompressible(Scheme):
             return self.dt_fixed
         return {"min": float(self.dt_min), "last": self.dt_last}
 
+    def own_arrays(self, particles: Particles) -> ParticleArrays:
+        """The particles' arrays and the scheme's latest rates, for the compiled calls (the same
+        tuple call after call while the arrays are the same: the call then skips Numba's typing)."""
+        p = particles
+        arrays = (p.x, p.v, p.rho, p.p, p.m, p.e, p.kind, p.free_surface, self.acc, self.drho, self.de, self.div_r)
+        if self._own is None or any(a is not b for a, b in zip(self._own, arrays)):
+            self._own = ParticleArrays(*arrays)
+        return self._own
+
     def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int):
-        g = self.grid
         threads = self.threads.pick()
         numba.set_num_threads(threads)
         tick = time.perf_counter()
         steps, t_new, dt_last, dt_min = call_with_literals(
-            advance_fluid, (16, 17), particles.x, particles.v, particles.rho, particles.p, particles.m, particles.e,
-            particles.kind, particles.free_surface, self.acc, self.drho, self.de, self.div_r,
-            g.origin, g.cell_size, g.nx, g.ny, self.kernel.code, self.terms, self.params,
-            self.state, self.state2, self.work, self.planes, t, t_stop, max_steps, self.dt_fixed,
-            self.rates_ready)
+            advance_fluid, (2, 3), self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
+            self.params, self.state, self.state2, self.work, self.planes,
+            Span(t, t_stop, max_steps, self.dt_fixed, self.rates_ready))
         if self.threads.calls > 1:  # the first call loads (or compiles) the kernels
             self.threads.record(threads, time.perf_counter() - tick, steps)
         if steps:
@@ -815,17 +890,17 @@ class WeaklyCompressible(Scheme):
         """One rate evaluation at the particles' state (their p and rho are updated as the
         evaluation sets them); the rates and the fluid sums in the particles' order. With
         ``moments_only``, only the fluid sums (div r, Shepard, CSPM), nothing is changed."""
-        g, n = self.grid, particles.n
+        n = particles.n
         out = {"drho": np.zeros(n), "acc": np.zeros((n, particles.dim)), "de": np.zeros(n),
                "shepard": np.zeros(n), "rho_cspm": np.zeros(n), "cspm_inv": np.zeros((n, 4)), "div_r": np.zeros(n)}
         rho, p, fs = (particles.rho.copy(), particles.p.copy(), particles.free_surface.copy()) if moments_only \
             else (particles.rho, particles.p, particles.free_surface)
+        own = ParticleArrays(particles.x, particles.v, rho, p, particles.m, particles.e, particles.kind, fs,
+                             out["acc"], out["drho"], out["de"], out["div_r"])
         numba.set_num_threads(threads_for(n))
         call_with_literals(
-            evaluate_once, (15, 16), particles.x, particles.v, rho, p, particles.m, particles.e,
-            particles.kind, fs, out["acc"], out["drho"], out["de"], g.origin, g.cell_size, g.nx, g.ny,
-            self.kernel.code, self.terms, self.params, self.state, self.work, self.planes,
-            out["shepard"], out["rho_cspm"], out["cspm_inv"], out["div_r"], moments_only)
+            evaluate_once, (2, 3), own, self.grid_shape, self.kernel.code, self.terms, self.params, self.state,
+            self.work, self.planes, out["shepard"], out["rho_cspm"], out["cspm_inv"], moments_only)
         return out
 
     def physical_pressure(self, particles: Particles) -> np.ndarray:

@@ -1,6 +1,6 @@
 """The time loop and its parts: :class:`Simulation` (the loop, :mod:`.loop`), the set-up checks
-(:mod:`.setup`), the divergence guard (:mod:`.guard`), the schedules of outputs and checkpoints
-(:mod:`.schedules`), signals (:mod:`.signals`) and the errors that stop a run (:mod:`.errors`).
+(:mod:`.setup`), the clock (:mod:`.clock`), the divergence guard (:mod:`.guard`, :mod:`.replay`),
+the schedules of events and checkpoints (:mod:`.schedules`), signals (:mod:`.signals`) and the errors that stop a run (:mod:`.errors`).
 Nothing here imports figures, reports or validation: the layer above gives a run its outputs
 (:mod:`sphlab.runner`)."""
 

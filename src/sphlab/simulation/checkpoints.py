@@ -13,17 +13,19 @@ import numpy as np
 from ..io.checkpoint import checkpoint_path, write_checkpoint
 from .replay import scheme_arrays
 
-LOOP_KEYS = ("t", "steps", "n_out", "next_output", "next_probe", "next_checkpoint", "checkpoint_index", "anchor_t",
-             "anchor_steps", "compile_s")
-"""The loop's counters a checkpoint holds (with the snapshot number, the warnings and the wall times)."""
+LOOP_KEYS = ("t", "steps", "next_checkpoint", "checkpoint_index", "compile_s")
+"""The loop's counters a checkpoint holds (with the events', the clock's, the snapshot number, the
+warnings and the wall times)."""
+EVENT_KEYS = ("n_out", "next_output", "next_probe")  # of sim.events
+CLOCK_KEYS = ("anchor_t", "anchor_steps")  # of sim.clock
 
 
 def loop_state(sim) -> dict[str, Any]:
     return {
         "t": sim.t, "steps": sim.steps, "snapshot_index": sim.snapshots.index,
-        "n_out": sim.n_out, "next_output": sim.next_output, "next_probe": sim.next_probe,
+        "n_out": sim.events.n_out, "next_output": sim.events.next_output, "next_probe": sim.events.next_probe,
         "next_checkpoint": sim.next_checkpoint, "checkpoint_index": sim.checkpoint_index,
-        "anchor_t": sim.anchor_t, "anchor_steps": sim.anchor_steps,
+        "anchor_t": sim.clock.anchor_t, "anchor_steps": sim.clock.anchor_steps,
         "probe_data": sim.probes.state(), "warnings": sim.warnings,
         "scheme": sim.scheme.checkpoint_state(), "scheme_arrays": scheme_arrays(sim.scheme),
         "compile_s": sim.compile_s,
@@ -61,8 +63,9 @@ def restore(sim) -> list[str]:
     sim.setup_dt()
     sim.scheme.restore_state(state["scheme"])
     sim.scheme.restore_arrays(state.get("scheme_arrays", {}))
-    for key in LOOP_KEYS:
-        setattr(sim, key, state[key])
+    for owner, keys in ((sim, LOOP_KEYS), (sim.events, EVENT_KEYS), (sim.clock, CLOCK_KEYS)):
+        for key in keys:
+            setattr(owner, key, state[key])
     sim.snapshots.index = state["snapshot_index"]
     sim.probes.restore(state["probe_data"])
     sim.warnings = list(state.get("warnings", []))

@@ -29,8 +29,8 @@ none) go to ``RUN_DIR/checkpoints/`` (latest two kept); :func:`sphlab.resume` co
 
 from __future__ import annotations
 
-import math
 import shutil
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,24 +41,21 @@ import numpy as np
 
 from .. import _jit
 from ..cases.base import Case
-from ..config import CaseError
 from ..io.atomic import atomic_write_json, atomic_write_text
 from ..io.background import OutputHooks
 from ..io.run_folder import clear_stale, default_run_dir, prepare_run_dir, remove_temporaries
 from .errors import Diverged, Interrupted, WriteError, signal_name, writing
 from .resume import checkpoint_to_resume
 from . import checkpoints
-from .guard import describe_divergence, find_divergence, write_last_good
-from .replay import StateCopies, locate_divergence
-from .schedules import CheckpointSchedule
+from .clock import StepClock
+from .guard import describe_divergence, find_divergence
+from .replay import StateCopies
+from .schedules import CheckpointSchedule, EventSchedule
 from .probes import ProbeRecorder
 from .summary import run_summary
-from .setup import check_initial_particles, check_settings, choose_time_step
+from .setup import check_initial_state, check_settings, choose_time_step
 from .signals import SignalFlag
 from .snapshots import SnapshotWriter
-
-CALL_WALL_S = 0.2  # aim of the wall time of one compiled call
-
 
 @dataclass
 class Result:
@@ -90,8 +87,9 @@ class Simulation:
     folder, the t = 0 snapshot, then :meth:`_loop` (advance to the next event, check the state,
     write what is due), then :meth:`_finish` (the final snapshot, the case's metrics, the
     summary, the outputs of the layer above). Its parts live beside it: set-up checks
-    (:mod:`.setup`), the divergence guard (:mod:`.guard`), schedules (:mod:`.schedules`), signals
-    (:mod:`.signals`), errors (:mod:`.errors`)."""
+    (:mod:`.setup`), the clock (:mod:`.clock`), the events and checkpoints (:mod:`.schedules`),
+    the divergence guard (:mod:`.guard`, :mod:`.replay`), signals (:mod:`.signals`), errors
+    (:mod:`.errors`)."""
 
     def __init__(self, case: Case, out: str | Path | None = None, *, progress: bool = True,
                  log=None, outputs: OutputHooks | None = None):
@@ -122,15 +120,10 @@ class Simulation:
         self.wall_s_before = 0.0  # wall time of the earlier sessions of a resumed run
         self.stepping_s_before = 0.0
         self.snapshots = SnapshotWriter(self.run_dir, self.outputs, self._writing)
+        self.clock = StepClock()  # steps per call; the fixed step and its count from the last event
+        self.events = EventSchedule(case.output_every, case.t_end, case.definition.probe_every)
         self.checkpoint_schedule = CheckpointSchedule.of(case.params.get("output.checkpoint_every", 0.0), case.t_end)
-        self.dt_fixed = 0.0  # the fixed time step (0: the scheme's adaptive step)
-        # the loop's clock and events (restored from a checkpoint on resume)
-        self.n_out = 1
-        self.next_output = min(case.output_every, case.t_end)
-        self.next_probe = case.definition.probe_every or math.inf
         self.next_checkpoint = self.checkpoint_schedule.first()
-        self.anchor_t, self.anchor_steps = 0.0, 0  # the last event and the fixed steps since (see the module)
-        self.steps_per_call = 16  # steps per compiled call (the first call includes loading the kernels)
         self.wall_start = self.stepping_start = time.perf_counter()
         self.summary: dict[str, Any] = {}
 
@@ -148,8 +141,8 @@ class Simulation:
         else:
             with np.errstate(all="ignore"):  # degenerate values are reported by the checks below
                 self.scheme.prepare(self.particles)
-                found = self.setup_dt() + check_settings(case, self.dt_limit, self.dt_fixed)
-                self._check_initial_state()
+                found = self.setup_dt() + check_settings(case, self.dt_limit, self.clock.dt_fixed)
+                check_initial_state(case)
         created = not self.run_dir.exists()
         prepare_run_dir(self.run_dir)
         try:
@@ -174,7 +167,7 @@ class Simulation:
             if created and not resuming:
                 shutil.rmtree(self.run_dir, ignore_errors=True)  # nothing of this run is worth keeping
             raise
-        bar = self._progress_bar()
+        bar = progress_bar(case, self.t) if self.progress else None
         self.stepping_start = time.perf_counter()
         try:
             with self._signals:
@@ -183,13 +176,8 @@ class Simulation:
                     bar.close()
                     bar = None
                 self._finish()
-        except Diverged as exc:
-            self.status = "diverged"
-            self.message = str(exc)
-            self._finish_quietly()
-            raise
-        except WriteError as exc:
-            self.status = "failed"
+        except (Diverged, WriteError) as exc:
+            self.status = "diverged" if isinstance(exc, Diverged) else "failed"
             self.message = str(exc)
             self._finish_quietly()
             raise
@@ -210,7 +198,7 @@ class Simulation:
                 self._interrupt()
             if self.t >= self.case.t_end or self.scheme.finished:
                 break
-            t_stop = min(self.next_output, self.next_probe, self.case.t_end)
+            t_stop = self.events.next_stop()
             copies.before_call(self)
             t_prev, tick = self.t, time.perf_counter()
             steps, reached = self.advance(t_stop)
@@ -222,7 +210,10 @@ class Simulation:
                 bar.update(self.t - t_prev)
                 bar.set_postfix_str(f"steps {self.steps + steps}", refresh=False)
             self.steps += steps
-            self._check_after_call(copies, t_stop)
+            try:
+                self.check_state()
+            except Diverged as exc:  # stopped at the first step that failed, the last good state kept
+                raise copies.report(self, exc, t_stop) from None
             if self.scheme.finished:
                 break
             if reached:
@@ -230,76 +221,27 @@ class Simulation:
             self._maybe_checkpoint()
 
     def _size_calls(self, steps: int, elapsed: float, first: bool) -> None:
-        """Aim at ~0.2 s of work per call, so that the bar moves and a signal is handled promptly.
-        The first call loads (or compiles) the kernels: its time is the first-call time, and the
-        output work waits for it to return."""
+        """The calls' size (:meth:`.clock.StepClock.size_calls`). The first call loads (or
+        compiles) the kernels: its time is the first-call time, and the output work waits for it."""
         if first:
             self.compile_s = elapsed
             self.snapshots.start()
-            self.steps_per_call = 256
-        elif steps > 0 and elapsed > 0:
-            self.steps_per_call = int(min(max(steps * CALL_WALL_S / elapsed, 1), 1_000_000))
-
-    def _check_after_call(self, copies: "StateCopies", t_stop: float) -> None:
-        """Stop a diverged run with the first step that failed (the call is replayed from the copy
-        of the state before it) and keep the last good state."""
-        try:
-            self.check_state()
-        except Diverged as exc:
-            good = copies.good
-            if copies.just_before_the_call:  # replay the call step by step
-                exc, good = locate_divergence(self, good, exc, t_stop)
-            self.last_good_path = write_last_good(self.run_dir, good)
-            kept = (f" The last good state (step {good['steps']}, t = {good['t']:.6g} s) is kept in "
-                    f"{self.last_good_path}." if self.last_good_path else "")
-            raise Diverged(self._describe(exc.what, exc.where, good["arrays"]) + kept,
-                           what=exc.what, where=exc.where, step=self.steps, t=self.t) from None
+        self.clock.size_calls(steps, elapsed, first)
 
     def _at_event(self, t_stop: float) -> None:
         """The time reached an event exactly: a probe, a snapshot (the final one is written at
-        the end), the next output time."""
-        case = self.case
+        the end)."""
         self.t = t_stop
-        self.anchor_t, self.anchor_steps = t_stop, 0
-        if t_stop == self.next_probe:
+        self.clock.event(t_stop)
+        probe, snapshot = self.events.reached(t_stop)
+        if probe:
             self._probe()
-            self.next_probe += case.definition.probe_every
-        if t_stop == self.next_output or t_stop == case.t_end:
-            if t_stop < case.t_end:
-                self.snapshots.write(self.particles, self.scheme, self.t, self.steps)
-            self.n_out += 1
-            self.next_output = min(case.output_every * self.n_out, case.t_end)
+        if snapshot:
+            self.snapshots.write(self.particles, self.scheme, self.t, self.steps)
 
     def advance(self, t_stop: float) -> tuple[int, bool]:
         """One compiled call towards ``t_stop``; returns (steps taken, t_stop reached)."""
-        p, scheme = self.particles, self.scheme
-        if self.dt_fixed > 0:
-            dt = self.dt_fixed
-            span = t_stop - self.anchor_t
-            full = max(int(math.floor(span / dt + 1e-9)), 0)  # whole steps from the last event
-            t0 = self.anchor_t + self.anchor_steps * dt
-            k = min(self.steps_per_call, full - self.anchor_steps)
-            if k > 0:
-                steps, _ = scheme.advance(p, t0, t0 + (k + 0.5) * dt, k)
-                steps = int(steps)
-                self.anchor_steps += steps
-                self.t = self.anchor_t + self.anchor_steps * dt
-                if steps == 0 and not scheme.finished:
-                    raise RuntimeError(f"the scheme made no progress at t = {self.t:g} s")
-                reached = steps == k and self.anchor_steps == full and t_stop - self.t <= 1e-9 * dt
-                return steps, reached
-            steps = 0
-            if t_stop - t0 > 1e-9 * dt:  # the remainder to the event, as one short step
-                steps, _ = scheme.advance(p, t0, t_stop, 1)
-                steps = int(steps)
-            self.t = t_stop
-            return steps, True
-        steps, t = scheme.advance(p, self.t, t_stop, self.steps_per_call)
-        steps = int(steps)
-        self.t = float(t)
-        reached = t_stop - self.t <= 1e-12
-        if steps == 0 and not reached and not scheme.finished:
-            raise RuntimeError(f"the scheme made no progress at t = {self.t:g} s")
+        steps, self.t, reached = self.clock.advance(self.scheme, self.particles, self.t, t_stop)
         return steps, reached
 
     def _probe(self) -> None:
@@ -338,19 +280,8 @@ class Simulation:
 
     def setup_dt(self) -> list[str]:
         """Set the scheme's time step; return warnings (not yet logged)."""
-        self.dt_limit, self.dt_fixed, found = choose_time_step(self.case, self.scheme)
+        self.dt_limit, self.clock.dt_fixed, found = choose_time_step(self.case, self.scheme)
         return found
-
-    def _check_initial_state(self) -> None:
-        """Bad input shows as a non-finite initial state: refuse it before any work."""
-        check_initial_particles(self.particles)
-        try:
-            self.check_state()
-        except Diverged as exc:
-            p = self.particles
-            ids = ", ".join(str(p.id[i]) for i in exc.where[:3]) + (" ..." if len(exc.where) > 3 else "")
-            raise CaseError(f"the initial state already fails the run's checks: {exc.what} (particle ids {ids}); "
-                            f"check the case's physics and geometry values") from None
 
     def check_state(self) -> None:
         """Raise Diverged on NaN/inf, a fluid particle outside the domain or a density outside
@@ -358,9 +289,10 @@ class Simulation:
         found = find_divergence(self.particles, self.case.domain, self.scheme.density_band)
         if found is not None:
             what, where = found
-            raise Diverged(self._describe(what, where), what=what, where=where, step=self.steps, t=self.t)
+            raise Diverged(self.describe(what, where), what=what, where=where, step=self.steps, t=self.t)
 
-    def _describe(self, what: str, where: np.ndarray, before: dict | None = None) -> str:
+    def describe(self, what: str, where: np.ndarray, before: dict | None = None) -> str:
+        """The one-line message of a divergence now (:func:`.guard.describe_divergence`)."""
         return describe_divergence(self.particles, what, where, self.steps, self.t, self.scheme.divergence_hint(),
                                    before)
 
@@ -379,6 +311,11 @@ class Simulation:
         self.next_checkpoint = self.checkpoint_schedule.after(self.t)
         if self.checkpoint_schedule.wanted(time.perf_counter() - self.wall_start):
             self.write_checkpoint()
+
+    def request_stop(self, signum: int = signal.SIGINT) -> None:
+        """Stop at the next call boundary with a checkpoint, as on the signal ``signum`` (for a
+        run in a thread, which receives no signals: a sweep's worker)."""
+        self._signals.pending = signum
 
     def _interrupt(self) -> None:
         signum = self._signals.pending
@@ -399,6 +336,3 @@ class Simulation:
         sim = cls(case, run_dir, progress=progress, log=log, outputs=outputs(case) if outputs else None)
         sim.resume_from = found
         return sim
-
-    def _progress_bar(self):
-        return progress_bar(self.case, self.t) if self.progress else None

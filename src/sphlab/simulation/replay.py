@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .errors import Diverged
-from .guard import REPLAY_MAX_STEPS
+from .guard import REPLAY_MAX_STEPS, write_last_good
 
 
 def scheme_arrays(scheme) -> dict[str, np.ndarray]:
@@ -23,8 +23,8 @@ def scheme_arrays(scheme) -> dict[str, np.ndarray]:
 def save_state(sim) -> dict[str, Any]:
     """A copy of the state before a compiled call (to replay it, or to keep it)."""
     return {"arrays": {k: v.copy() for k, v in sim.particles.arrays().items()},
-            "t": sim.t, "steps": sim.steps, "anchor_t": sim.anchor_t,
-            "anchor_steps": sim.anchor_steps, "scheme": sim.scheme.checkpoint_state(),
+            "t": sim.t, "steps": sim.steps, "anchor_t": sim.clock.anchor_t,
+            "anchor_steps": sim.clock.anchor_steps, "scheme": sim.scheme.checkpoint_state(),
             "scheme_arrays": scheme_arrays(sim.scheme)}
 
 
@@ -32,7 +32,7 @@ def restore_state(sim, saved: dict[str, Any]) -> None:
     for name, arr in saved["arrays"].items():
         getattr(sim.particles, name)[...] = arr
     sim.t, sim.steps = saved["t"], saved["steps"]
-    sim.anchor_t, sim.anchor_steps = saved["anchor_t"], saved["anchor_steps"]
+    sim.clock.anchor_t, sim.clock.anchor_steps = saved["anchor_t"], saved["anchor_steps"]
     sim.scheme.restore_state(saved["scheme"])
     sim.scheme.restore_arrays(saved["scheme_arrays"])
 
@@ -46,7 +46,7 @@ def locate_divergence(sim, before: dict, exc: Diverged, t_stop: float) -> tuple[
         return exc, before
     failed = save_state(sim)
     restore_state(sim, before)
-    per_call, sim.steps_per_call = sim.steps_per_call, 1
+    per_call, sim.clock.steps_per_call = sim.clock.steps_per_call, 1
     try:
         for _ in range(n):
             prev = save_state(sim)
@@ -57,7 +57,7 @@ def locate_divergence(sim, before: dict, exc: Diverged, t_stop: float) -> tuple[
             except Diverged as first:
                 return first, prev
     finally:
-        sim.steps_per_call = per_call
+        sim.clock.steps_per_call = per_call
     restore_state(sim, failed)  # the replay did not fail (it should): report the call as it was
     return exc, before
 
@@ -89,3 +89,16 @@ class StateCopies:
     def just_before_the_call(self) -> bool:
         """The latest copy was taken just before the latest call (it can be replayed)."""
         return self.since == 0
+
+    def report(self, sim, exc: Diverged, t_stop: float) -> Diverged:
+        """The Diverged to raise for the latest call: at the first step that failed (the call is
+        replayed step by step from the copy before it, when there is one), with the last good
+        state kept on disk (:func:`.guard.write_last_good`)."""
+        good = self.good
+        if self.just_before_the_call:
+            exc, good = locate_divergence(sim, good, exc, t_stop)
+        path = sim.last_good_path = write_last_good(sim.run_dir, good)
+        kept = (f" The last good state (step {good['steps']}, t = {good['t']:.6g} s) is kept in {path}."
+                if path else "")
+        return Diverged(sim.describe(exc.what, exc.where, good["arrays"]) + kept,
+                        what=exc.what, where=exc.where, step=sim.steps, t=sim.t)

@@ -50,3 +50,40 @@ class CheckpointSchedule:
     def wanted(self, wall_s: float) -> bool:
         """Whether a due checkpoint is written after ``wall_s`` of wall time."""
         return not self.auto or wall_s >= AUTO_CHECKPOINT_AFTER_S
+
+
+@dataclass
+class EventSchedule:
+    """The events of a run, hit exactly: a snapshot every ``output_every`` (the last at
+    ``t_end``), a probe every ``probe_every`` (0: none). ``n_out``: the number of the next output
+    time, ``next_output`` and ``next_probe`` the times of the next ones."""
+
+    output_every: float
+    t_end: float
+    probe_every: float = 0.0
+    n_out: int = 1
+    next_output: float = math.nan
+    next_probe: float = math.nan
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.next_output):
+            self.next_output = min(self.output_every, self.t_end)
+        if math.isnan(self.next_probe):
+            self.next_probe = self.probe_every or math.inf
+
+    def next_stop(self) -> float:
+        """The time the next compiled calls advance to."""
+        return min(self.next_output, self.next_probe, self.t_end)
+
+    def reached(self, t: float) -> tuple[bool, bool]:
+        """The time reached the event ``t``: (a probe is due, a snapshot is due before the end),
+        and the schedule moves on to the next ones."""
+        probe = t == self.next_probe
+        if probe:
+            self.next_probe += self.probe_every
+        snapshot = False
+        if t == self.next_output or t == self.t_end:
+            snapshot = t < self.t_end  # the final snapshot is written at the end of the run
+            self.n_out += 1
+            self.next_output = min(self.output_every * self.n_out, self.t_end)
+        return probe, snapshot

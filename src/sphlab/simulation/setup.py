@@ -11,6 +11,7 @@ import numpy as np
 from ..cases.base import Case
 from ..config import CaseError
 from ..particles import FLUID, Particles
+from .guard import find_divergence
 
 MAX_STEPS = 1e12  # more steps than this can never finish: bad input
 LONG_RUN_STEPS = 1e8  # more than this: a warning
@@ -111,3 +112,16 @@ def check_initial_particles(particles: Particles) -> None:
                             f"check the geometry and physics values of the case")
     if p.n == 0 or not np.any(p.kind == FLUID):
         raise CaseError("the case has no fluid (real) particles; check the geometry values")
+
+
+def check_initial_state(case: Case) -> None:
+    """The initial state must pass the checks of every step (:func:`.guard.find_divergence`):
+    a case whose start already fails them is bad input."""
+    check_initial_particles(case.particles)
+    found = find_divergence(case.particles, case.domain, case.scheme.density_band)
+    if found is not None:
+        what, where = found
+        p = case.particles
+        ids = ", ".join(str(p.id[i]) for i in where[:3]) + (" ..." if len(where) > 3 else "")
+        raise CaseError(f"the initial state already fails the run's checks: {what} (particle ids {ids}); "
+                        f"check the case's physics and geometry values")

@@ -42,7 +42,7 @@ from ...particles import FLUID, Particles
 from ...reference import martin_moyce
 from ...reference.hydrostatic import tait_density, tait_hydrostatic_pressure
 from . import acceptance as validation
-from ..water import FLUID_SCHEMA, box_walls, fluid_params
+from ..water import FLUID_SCHEMA, box_walls, fluid_model
 
 PRESETS = {
     "modern": {},
@@ -133,31 +133,32 @@ class DamBreakCase(CaseDefinition):
         length = params["geometry.tank_length"]
         wall_height = params["geometry.wall_height"] or 1.5 * height
         g = params["physics.gravity"]
-        prm, kernel = fluid_params(params, dx=dx, height=height, gravity=g, h_over_dx=1.3)
+        model, kernel = fluid_model(params, dx=dx, height=height, gravity=g, h_over_dx=1.3)
+        eos, h = model.eos, model.smoothing.h
         c = (np.arange(nx) + offset) * dx
         r = (np.arange(ny) + offset) * dx
         xx, yy = np.meshgrid(c, r)
         x_fluid = np.column_stack([xx.ravel(), yy.ravel()])
         surface = (ny - 1 + offset) * dx + 0.5 * dx  # top particle + dx/2
-        p_f = tait_hydrostatic_pressure(np.clip(surface - x_fluid[:, 1], 0, None), rho0=prm.rho0, g=g, B=prm.b,
-                                        gamma=prm.gamma)
-        rho_f = tait_density(p_f, rho0=prm.rho0, B=prm.b, gamma=prm.gamma)
+        p_f = tait_hydrostatic_pressure(np.clip(surface - x_fluid[:, 1], 0, None), rho0=eos.rho0, g=g, B=eos.b,
+                                        gamma=eos.gamma)
+        rho_f = tait_density(p_f, rho0=eos.rho0, B=eos.b, gamma=eos.gamma)
         particles = Particles.create(x_fluid, FLUID, rho=rho_f, p=p_f, m=rho_f * dx * dx, T=20.0)
         x_wall, wall_kind, planes = box_walls(params, length=length, wall_height=wall_height, dx=dx, top=False)
         if x_wall is not None:
-            particles = particles.concat(Particles.create(x_wall, wall_kind, rho=prm.rho0, m=prm.rho0 * dx * dx,
+            particles = particles.concat(Particles.create(x_wall, wall_kind, rho=eos.rho0, m=eos.rho0 * dx * dx,
                                                           T=20.0))
         margin = 4 * dx * params["boundary.layers"]
         lower = np.array([-margin, -margin])
         upper = np.array([length + margin, 3.0 * max(height, wall_height)])
         v_expected = 2.0 * math.sqrt(g * height)
         band = params["check.density_band"]
-        scheme = WeaklyCompressible(kernel=kernel, params=prm, domain=(lower, upper),
+        scheme = WeaklyCompressible(kernel=kernel, model=model, domain=(lower, upper),
                                     search=params["neighbours.search"], planes=planes, v_expected=v_expected,
-                                    density_band=(prm.rho0 * (1 - band), prm.rho0 * (1 + band)))
-        info = {"dx": dx, "h": prm.h, "h_over_dx": prm.h / dx, "c0": prm.c0, "B": prm.b, "kernel": kernel.name,
+                                    density_band=(eos.rho0 * (1 - band), eos.rho0 * (1 + band)))
+        info = {"dx": dx, "h": h, "h_over_dx": h / dx, "c0": eos.c0, "B": eos.b, "kernel": kernel.name,
                 "column": [nx, ny], "column_width": width, "column_height": height, "n2": height / width,
-                "v_expected": v_expected, "mach": v_expected / prm.c0}
+                "v_expected": v_expected, "mach": v_expected / eos.c0}
         return Case(self.name, params, particles, scheme, params["time.t_end"], params["time.dt"],
                     params["output.every"], (lower, upper), self, info)
 

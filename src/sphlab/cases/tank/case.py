@@ -24,7 +24,7 @@ from ...schemes.fluid import WeaklyCompressible
 from ...particles import FLUID, Particles
 from ...reference.hydrostatic import linear_hydrostatic_pressure, tait_density, tait_hydrostatic_pressure
 from . import acceptance as validation
-from ..water import FLUID_SCHEMA, box_walls, fluid_params
+from ..water import FLUID_SCHEMA, box_walls, fluid_model
 
 METRIC_WINDOW = 0.5  # s: pressure errors are averaged over the last 0.5 s (the floor pressure rings)
 
@@ -63,8 +63,9 @@ class TankCase(CaseDefinition):
         nx = int(round(width / dx))
         g = params["physics.gravity"]
         modified = params["physics.pressure_form"] == "modified"
-        prm, kernel = fluid_params(params, dx=dx, height=depth, gravity=0.0 if modified else g)
-        rho0 = prm.rho0
+        model, kernel = fluid_model(params, dx=dx, height=depth, gravity=0.0 if modified else g)
+        eos, h = model.eos, model.smoothing.h
+        rho0 = eos.rho0
         c = (np.arange(nx) + 0.5) * dx
         r = (np.arange(n) + 0.5) * dx
         xx, yy = np.meshgrid(c, r)
@@ -77,8 +78,8 @@ class TankCase(CaseDefinition):
             (standard form), or rho0 and zero modified pressure (modified form)."""
             if modified:
                 return np.zeros_like(y), np.full_like(y, rho0)
-            p = tait_hydrostatic_pressure(np.clip(depth - y, 0.0, None), rho0=rho0, g=g, B=prm.b, gamma=prm.gamma)
-            return p, tait_density(p, rho0=rho0, B=prm.b, gamma=prm.gamma)
+            p = tait_hydrostatic_pressure(np.clip(depth - y, 0.0, None), rho0=rho0, g=g, B=eos.b, gamma=eos.gamma)
+            return p, tait_density(p, rho0=rho0, B=eos.b, gamma=eos.gamma)
 
         p_f, rho_f = state(x_fluid[:, 1])
         particles = Particles.create(x_fluid, FLUID, rho=rho_f, p=p_f, m=rho_f * dx * dx, T=20.0)
@@ -90,13 +91,13 @@ class TankCase(CaseDefinition):
         lower = np.array([-margin, -margin])
         upper = np.array([nx * dx + margin, depth + margin + (0.5 * depth)])
         scheme = WeaklyCompressible(
-            kernel=kernel, params=prm, domain=(lower, upper), search=params["neighbours.search"],
+            kernel=kernel, model=model, domain=(lower, upper), search=params["neighbours.search"],
             planes=planes, v_expected=0.0,
             hydrostatic_offset=(rho0 * g, depth) if modified else None,
             density_band=(rho0 * (1 - params["check.density_band"]), rho0 * (1 + params["check.density_band"])),
         )
-        info = {"dx": dx, "h": prm.h, "h_over_dx": prm.h / dx, "c0": prm.c0, "B": prm.b,
-                "kernel": kernel.name, "support_radius": kernel.radius(prm.h)}
+        info = {"dx": dx, "h": h, "h_over_dx": h / dx, "c0": eos.c0, "B": eos.b,
+                "kernel": kernel.name, "support_radius": kernel.radius(h)}
         return Case(self.name, params, particles, scheme, params["time.t_end"], params["time.dt"],
                     params["output.every"], (lower, upper), self, info)
 
@@ -105,11 +106,11 @@ class TankCase(CaseDefinition):
 
     def exact_pressure(self, sim, y: np.ndarray) -> np.ndarray:
         """p_h(y): Tait-exact hydrostatics (standard form) or rho0 g (H - y) (modified form, rho = rho0)."""
-        params, prm = sim.case.params, sim.scheme.params
+        params, eos = sim.case.params, sim.scheme.model.eos
         depth = np.clip(params["geometry.depth"] - y, 0.0, None)
         if params["physics.pressure_form"] == "modified":
-            return linear_hydrostatic_pressure(depth, rho0=prm.rho0, g=params["physics.gravity"])
-        return tait_hydrostatic_pressure(depth, rho0=prm.rho0, g=params["physics.gravity"], B=prm.b, gamma=prm.gamma)
+            return linear_hydrostatic_pressure(depth, rho0=eos.rho0, g=params["physics.gravity"])
+        return tait_hydrostatic_pressure(depth, rho0=eos.rho0, g=params["physics.gravity"], B=eos.b, gamma=eos.gamma)
 
     def on_start(self, sim) -> None:
         p = sim.particles

@@ -1,0 +1,65 @@
+"""The loop's clock: how many steps each compiled call is asked for, and with a fixed time step
+the time counted from the last event (see the determinism notes of :mod:`.loop`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+CALL_WALL_S = 0.2  # aim of the wall time of one compiled call
+
+
+@dataclass
+class StepClock:
+    """``dt_fixed``: the fixed time step (0: the scheme's adaptive step). With a fixed step the
+    time is ``anchor_t + anchor_steps dt``: the last event and the whole steps since, so the
+    steps never depend on how a scheme rounds its own clock or where the calls stopped."""
+
+    dt_fixed: float = 0.0
+    anchor_t: float = 0.0
+    anchor_steps: int = 0
+    steps_per_call: int = 16  # the first call includes loading (or compiling) the kernels
+
+    def advance(self, scheme, particles, t: float, t_stop: float) -> tuple[int, float, bool]:
+        """One compiled call from ``t`` towards ``t_stop``; returns (steps taken, the new time,
+        t_stop reached)."""
+        if self.dt_fixed > 0:
+            return self._advance_fixed(scheme, particles, t_stop)
+        steps, t = scheme.advance(particles, t, t_stop, self.steps_per_call)
+        steps, t = int(steps), float(t)
+        reached = t_stop - t <= 1e-12
+        if steps == 0 and not reached and not scheme.finished:
+            raise RuntimeError(f"the scheme made no progress at t = {t:g} s")
+        return steps, t, reached
+
+    def _advance_fixed(self, scheme, particles, t_stop: float) -> tuple[int, float, bool]:
+        """Whole steps only (``steps_per_call`` of them, with a target half a step beyond the last),
+        and the remainder to the event, if any, as one separate short step."""
+        dt = self.dt_fixed
+        full = max(int(math.floor((t_stop - self.anchor_t) / dt + 1e-9)), 0)  # whole steps from the last event
+        t0 = self.anchor_t + self.anchor_steps * dt
+        k = min(self.steps_per_call, full - self.anchor_steps)
+        if k > 0:
+            steps, _ = scheme.advance(particles, t0, t0 + (k + 0.5) * dt, k)
+            steps = int(steps)
+            self.anchor_steps += steps
+            t = self.anchor_t + self.anchor_steps * dt
+            if steps == 0 and not scheme.finished:
+                raise RuntimeError(f"the scheme made no progress at t = {t:g} s")
+            return steps, t, steps == k and self.anchor_steps == full and t_stop - t <= 1e-9 * dt
+        steps = 0
+        if t_stop - t0 > 1e-9 * dt:  # the remainder to the event, as one short step
+            steps, _ = scheme.advance(particles, t0, t_stop, 1)
+        return int(steps), t_stop, True
+
+    def event(self, t: float) -> None:
+        """The time reached an event exactly: count the fixed steps from it."""
+        self.anchor_t, self.anchor_steps = t, 0
+
+    def size_calls(self, steps: int, elapsed: float, first: bool) -> None:
+        """Aim at :data:`CALL_WALL_S` of work per call, so that the bar moves and a signal is
+        handled promptly (the first call, which loads the kernels, sets 256 steps)."""
+        if first:
+            self.steps_per_call = 256
+        elif steps > 0 and elapsed > 0:
+            self.steps_per_call = int(min(max(steps * CALL_WALL_S / elapsed, 1), 1_000_000))
