@@ -28,7 +28,7 @@ import numpy as np
 from .io.atomic import atomic_path, atomic_write_json, atomic_write_text
 from .reference.paper import CITATION as PAPER_CITATION
 from .post.report import checks_table, esc, fmt, image, page, table, verdict_badge
-from .sweeps import dask_client
+from .sweeps import dask_client, task_threads
 
 TANK_RUNS = [(form, kernel) for form in ("modified", "standard") for kernel in ("cubic_spline", "quintic_spline")]
 DAMBREAK_HEIGHTS = (0.114, 0.228)  # m: the paper's two columns (n^2 = 1 and 2), width 0.114 m
@@ -76,6 +76,7 @@ def _run(case: str, settings: dict[str, Any], out: Path) -> dict[str, Any]:
     from .simulation import Diverged
     from .validate import check_summary
 
+    task_threads()
     c = load_case(case, overrides={"output.vtk": False, **settings})
     cpu0, wall0 = time.process_time(), time.perf_counter()
     try:

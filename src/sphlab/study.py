@@ -41,7 +41,7 @@ from .io.atomic import atomic_write_json, atomic_write_text
 from .kernels import KERNELS
 from .runner import run
 from .simulation import Diverged, default_run_dir
-from .sweeps import dask_client
+from .sweeps import dask_client, task_threads
 
 KERNEL_NAMES = tuple(KERNELS)
 """The five kernels of the paper's Table 1."""
@@ -80,6 +80,7 @@ def _warm_up(kernel: str) -> None:
 
 
 def _warm_up_all(kernels: list[str]) -> None:
+    task_threads()
     for kernel in kernels:
         _warm_up(kernel)
 
@@ -87,6 +88,7 @@ def _warm_up_all(kernels: list[str]) -> None:
 def _run_one(kernel: str, arrangement: str, n: int, run_dir: str | Path,
              overrides: dict[str, Any]) -> dict[str, Any]:
     """One run of the study (on a worker), its row."""
+    task_threads()
     run_dir = Path(run_dir)
     values = {"geometry.np": n, "physics.kernel": kernel, "boundary.virtual": arrangement,
               "output.plots": False, "output.vtk": False, "output.every": STUDY_OUTPUT_EVERY}

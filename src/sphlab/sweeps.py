@@ -40,7 +40,7 @@ RUNS_DIR = "runs"
 STOP_EVENT = "sphlab-sweep-stop-{token}"  # the Dask event that asks a sweep's running runs to stop
 STOP_WAIT_S = 120.0  # how long an interrupted sweep waits for its running runs to write their checkpoint
 FIXED_COLUMNS = ("run", "status", "steps", "wall_s", "worker", "message")
-WORKER_ENV = {"SPHLAB_THREADS": "1", "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}  # one core per run
+WORKER_ENV = {"SPHLAB_THREADS": "1", "OMP_NUM_THREADS": "1"}  # one core per run (see task_threads)
 
 
 @dataclass(frozen=True)
@@ -151,6 +151,17 @@ def _watch_stop(sim, event_name: str | None, done: threading.Event) -> None:
             return
 
 
+def task_threads() -> None:
+    """Give this task's thread the Numba thread count ``SPHLAB_THREADS`` (the local cluster's
+    workers have 1: one core per run). Numba's count is per thread, and the heat scheme's loops use
+    it as they find it; without this, two single-core workers ran four threads on two cores and
+    each run took twice as long."""
+    fixed = os.environ.get("SPHLAB_THREADS", "").strip()
+    if fixed.isdigit() and int(fixed) >= 1:
+        import numba
+        numba.set_num_threads(min(int(fixed), numba.config.NUMBA_NUM_THREADS))
+
+
 def run_one(case: str, overrides: dict[str, Any], run_dir: str, stop_event: str | None = None) -> dict[str, Any]:
     """Run one combination into ``run_dir`` (as ``sphlab run CASE --set ...`` would), or resume
     it from its checkpoint, or take the finished run as it is; returns its row. Once the sweep's
@@ -160,6 +171,7 @@ def run_one(case: str, overrides: dict[str, Any], run_dir: str, stop_event: str 
     from .io.checkpoint import list_checkpoints
     from .runner import resumed_simulation, simulation_for
     from .simulation import Diverged, Interrupted, OutputError, WriteError
+    task_threads()
     folder = Path(run_dir)
     summary = _summary(folder)
     row = {"status": "error", "steps": None, "wall_s": None, "worker": _worker_name(), "message": "", "metrics": {}}
