@@ -20,7 +20,6 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from sphlab.cli import main  # noqa: E402
 from sphlab.sweeps import numeric_metrics, read_results  # noqa: E402
 from test_robustness import assert_same_run, run_cli  # noqa: E402
 
