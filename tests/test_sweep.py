@@ -162,3 +162,33 @@ def test_interrupt_then_rerun_skips_finished_runs(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in (out / "runs" / first[0]).rglob("*")} == kept
     rows = rows_of(out)
     assert all(r["status"] == "ok" for r in rows.values()) and len(rows) == 3
+
+
+def test_an_existing_cluster_by_client_and_by_scheduler_address(tmp_path, capsys):
+    """``sphlab.sweep(..., client=)`` runs on the given cluster and leaves it open; ``--scheduler``
+    connects to the same cluster by its address; a finished sweep run again is skipped."""
+    import sphlab
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        rows = sphlab.sweep("plate", {"geometry.np": [8, 10]}, settings={"time.t_end": 0.01, "output.plots": False},
+                            out=tmp_path / "api", client=client)
+        assert [r["run"] for r in rows] == ["np-8", "np-10"] and all(r["status"] == "ok" for r in rows)
+        assert all(isinstance(r["metrics"]["max_abs_error"], float) for r in rows)
+        worker = next(iter(client.scheduler_info()["workers"]))
+        assert {r["worker"] for r in rows} == {worker}  # the given cluster's one worker ran them
+        code, stdout, stderr = run_cli(["sweep", "plate", "--vary", "geometry.np=8,10", *PLATE, "-o",
+                                        tmp_path / "api", "--scheduler", cluster.scheduler_address, "--quiet"], capsys)
+        assert code == 0 and "2 of 2 runs ok" in stdout, stderr
+        assert client.status == "running"  # the sweep left the cluster it was given alone
+    assert {r["run"]: r["worker"] for r in read_results(tmp_path / "api" / "results.csv")} == \
+        {"np-8": worker, "np-10": worker}  # skipped runs keep the worker that ran them
+
+
+def test_no_scheduler_at_the_address_is_one_line(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    code, _, stderr = run_cli(["sweep", "plate", "--vary", "geometry.np=8,10", "-o", out, "--scheduler",
+                               "tcp://127.0.0.1:9"], capsys)
+    assert code == 2 and len(stderr.strip().splitlines()) == 1 and "--scheduler" in stderr, stderr
+    assert not out.exists()

@@ -183,7 +183,7 @@ def cmd_sweep(args) -> int:
     from .sweeps import parse_vary, sweep
     if args.output is not None:
         _check_output(Path(args.output))
-    rows = sweep(args.case, parse_vary(args.vary), set=_overrides(args.set), out=args.output, workers=args.workers,
+    rows = sweep(args.case, parse_vary(args.vary), settings=_overrides(args.set), out=args.output, workers=args.workers,
                  scheduler=args.scheduler, progress=not args.quiet)
     failed = [r for r in rows if r["status"] != "ok"]
     width = max(len(r["run"]) for r in rows)

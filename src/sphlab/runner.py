@@ -4,10 +4,10 @@ animation, report). What ``sphlab run`` and ``sphlab resume`` do, and :func:`sph
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from .cases import Case, load_case
+from .io.run_folder import read_summary
 from .post.outputs import CaseOutputs
 from .simulation import Result, Simulation, default_run_dir
 
@@ -31,14 +31,9 @@ def resume(run_dir: str | Path, *, progress: bool = False, log=None) -> Result:
     A run that already finished (summary status "ok") is not run again: its result is returned.
     """
     run_dir = Path(run_dir)
-    summary_path = run_dir / "summary.json"
-    if summary_path.is_file():
-        try:
-            summary = json.loads(summary_path.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            summary = {}
-        if isinstance(summary, dict) and summary.get("status") == "ok":
-            return Result(run_dir, summary, load_case(run_dir / "case.toml"))
+    summary = read_summary(run_dir)
+    if summary.get("status") == "ok":
+        return Result(run_dir, summary, load_case(run_dir / "case.toml"))
     return resumed_simulation(run_dir, progress=progress, log=log).run()
 
 

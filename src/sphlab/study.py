@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import tempfile
 import time
@@ -38,6 +37,7 @@ from typing import Any, Callable, Iterable
 
 from .cases import load_case
 from .io.atomic import atomic_write_json, atomic_write_text
+from .io.run_folder import read_summary
 from .kernels import KERNELS
 from .runner import run
 from .simulation import Diverged, default_run_dir
@@ -103,7 +103,7 @@ def _run_one(kernel: str, arrangement: str, n: int, run_dir: str | Path,
         result = run(case, out=run_dir)
     except Diverged as exc:
         row.update(status=f"diverged: {exc}", cpu_s=time.process_time() - cpu0)
-        summary = _read_summary(run_dir)
+        summary = read_summary(run_dir)
         if summary:
             row.update(steps=summary.get("steps"), wall_s=summary.get("wall_s"),
                        stepping_s=summary.get("stepping_s"), first_call_s=summary.get("first_call_s"))
@@ -120,13 +120,6 @@ def _run_one(kernel: str, arrangement: str, n: int, run_dir: str | Path,
         snapshots=len(list((Path(run_dir) / "snapshots").glob("snapshot_*.h5"))),
     )
     return row
-
-
-def _read_summary(run_dir: Path) -> dict[str, Any]:
-    try:
-        return json.loads((Path(run_dir) / "summary.json").read_text())
-    except (OSError, ValueError):
-        return {}
 
 
 def _csv_text(rows: list[dict[str, Any]]) -> str:

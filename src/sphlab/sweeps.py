@@ -109,14 +109,6 @@ def combinations(case: str | Path, vary: dict[str, list[Any]], fixed: dict[str, 
 
 
 # -- one run, on a worker ------------------------------------------------------------------------
-def _summary(run_dir: Path) -> dict[str, Any]:
-    try:
-        data = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return {}
-    return data if isinstance(data, dict) else {}
-
-
 def _worker_name() -> str:
     try:
         from distributed import get_worker
@@ -169,11 +161,12 @@ def run_one(case: str, overrides: dict[str, Any], run_dir: str, stop_event: str 
     running one stops at its next call boundary with a checkpoint (status "interrupted")."""
     from .cases import load_case
     from .io.checkpoint import list_checkpoints
+    from .io.run_folder import read_summary
     from .runner import resumed_simulation, simulation_for
     from .simulation import Diverged, Interrupted, OutputError, WriteError
     task_threads()
     folder = Path(run_dir)
-    summary = _summary(folder)
+    summary = read_summary(folder)
     row = {"status": "error", "steps": None, "wall_s": None, "worker": _worker_name(), "message": "", "metrics": {}}
     if summary.get("status") == "ok":
         return {**row, **_row_of(summary), "worker": None, "skipped": True}
@@ -197,7 +190,7 @@ def run_one(case: str, overrides: dict[str, Any], run_dir: str, stop_event: str 
     except (Diverged, Interrupted, WriteError) as exc:
         status = "diverged" if isinstance(exc, Diverged) else "interrupted" if isinstance(exc, Interrupted) \
             else "failed"
-        return {**row, **_row_of(_summary(folder)), "status": status, "message": str(exc)}
+        return {**row, **_row_of(read_summary(folder)), "status": status, "message": str(exc)}
     except (CaseError, OutputError) as exc:
         return {**row, "status": "error", "message": str(exc)}
 
@@ -302,16 +295,16 @@ def check_shared_folder(client, out: Path) -> None:
 
 
 # -- the sweep -----------------------------------------------------------------------------------
-def sweep(case: str | Path, vary: dict[str, list[Any]], *, set: dict[str, Any] | None = None,
+def sweep(case: str | Path, vary: dict[str, list[Any]], *, settings: dict[str, Any] | None = None,
           out: str | Path | None = None, client=None, workers: int | None = None, scheduler: str | None = None,
           progress: bool = False, log: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
-    """Run every combination of ``vary`` (with the keys of ``set`` in every run) into
+    """Run every combination of ``vary`` (with the keys of ``settings`` in every run) into
     ``out/runs/<name>/``; returns the results table (one dict per run, as ``results.csv``).
 
     ``client``: any ``distributed.Client``; else ``scheduler`` (an address) is connected to; else
     a LocalCluster of ``workers`` processes (default one per core) is started and shut down."""
     log = log or (lambda msg: print(msg, file=sys.stderr))
-    runs = combinations(case, vary, set)  # before anything is made
+    runs = combinations(case, vary, settings)  # before anything is made
     out = Path(out) if out is not None else Path("runs") / f"sweep-{time.strftime('%Y%m%d-%H%M%S')}"
     if out.exists() and not out.is_dir():
         raise CaseError(f"-o {out} is a file; expected a sweep folder (a new or existing directory)")

@@ -75,6 +75,19 @@ def clear_stale(run_dir: Path) -> None:
             raise OutputError(f"output folder {run_dir} is not writable: {exc.strerror or exc}") from None
 
 
+SUMMARY_NAME = "summary.json"
+
+
+def read_summary(run_dir: str | Path) -> dict:
+    """A run's ``summary.json`` as a dict; {} where there is none, or it cannot be read (a run
+    that never finished, a folder being written)."""
+    try:
+        data = json.loads((Path(run_dir) / SUMMARY_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
 def load_run(run_dir: Path):
     """(params, summary) of a run folder."""
     run_dir = Path(run_dir)
