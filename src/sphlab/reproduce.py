@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
@@ -93,11 +94,13 @@ def _run_all(client, jobs: list[tuple[str, dict[str, Any], Path]], log: Callable
     """The runs ``jobs`` ((case, settings, folder) each) on the Dask cluster of ``client``, all at
     once; their results in the jobs' order (each logged as it ends)."""
     from distributed import as_completed
-    futures = {client.submit(_run, case, settings, out, pure=False): k for k, (case, settings, out) in enumerate(jobs)}
+    # priority 1: before the plate study's many short runs (priority 0), the longest first
+    futures = {client.submit(_run, case, settings, out, pure=False, priority=1): k
+               for k, (case, settings, out) in enumerate(jobs)}
     results: dict[int, dict[str, Any]] = {}
     for future in as_completed(futures):
         r = results[futures[future]] = future.result()
-        log(f"  {Path(r['run_dir']).name}: {r['summary'].get('status')}, {r['wall_s']:.1f} s")
+        log(f"  {r['summary'].get('case')} {Path(r['run_dir']).name}: {r['summary'].get('status')}, {r['wall_s']:.1f} s")
     return [results[k] for k in range(len(jobs))]
 
 
@@ -437,16 +440,15 @@ def reproduce(out: str | Path | None = None, quick: bool = False,
     mode = "quick" if quick else "full"
     log(f"sphlab reproduce ({mode}) -> {out}")
     plate = tank = dambreak = None
-    with dask_client(client, workers=workers) as client:  # every run on the cluster, as a sweep's
-        if "plate" in sections:
-            log("plate study")
-            plate = plate_section(out / "plate", quick, log, client)
+    # every run on the cluster, as a sweep's; the plate study in a thread of its own, so that its
+    # runs fill the cores beside the (longer, first-served) tank and dam-break runs
+    with dask_client(client, workers=workers) as client, ThreadPoolExecutor(1) as beside:
+        plate_future = beside.submit(plate_section, out / "plate", quick, log, client) if "plate" in sections else None
         if "tank" in sections:
-            log("tank")
             tank = tank_section(out / "tank", quick, log, client, overrides)
         if "dambreak" in sections:
-            log("dam break")
             dambreak = dambreak_section(out / "dambreak", quick, log, client, overrides)
+        plate = plate_future.result() if plate_future is not None else None
     wall = time.perf_counter() - wall0
     path = atomic_write_text(out / "reproduce.html", render(out, quick, plate, tank, dambreak, wall, sections,
                                                                   overrides))

@@ -316,7 +316,10 @@ def plate_study(out_dir: str | Path | None = None, quick: bool = False,
     with dask_client(client, workers=workers) as client:
         info["workers"] = len(client.scheduler_info().get("workers", {}))
         log(f"  {len(plan)} runs on {info['workers']} Dask worker(s), one core each")
-        client.run(_warm_up_all, list(kernels))  # every worker loads the kernels before any timed run
+        # every worker loads the kernels before any timed run, as a task (in the worker's one task
+        # thread: Numba's compiler is not thread-safe, and client.run would run beside a task)
+        client.gather([client.submit(_warm_up_all, list(kernels), workers=[w], allow_other_workers=False,
+                                     pure=False, priority=2) for w in client.scheduler_info()["workers"]])
         futures = {client.submit(_run_one, kernel, arrangement, n, str(out_dir / "runs" / f"{arrangement}-{kernel}-np{n}"),
                                  overrides, pure=False): (arrangement, kernel, n) for arrangement, kernel, n in plan}
         done: dict[tuple, dict[str, Any]] = {}
