@@ -20,7 +20,7 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from sphlab.sweeps import numeric_metrics, read_results  # noqa: E402
+from sphlab.sweeps import SweepRun, numeric_metrics, read_results, running_text  # noqa: E402
 from test_robustness import assert_same_run, run_cli  # noqa: E402
 
 PLATE = ["--set", "time.t_end=0.01", "--set", "output.plots=false"]
@@ -192,3 +192,16 @@ def test_no_scheduler_at_the_address_is_one_line(tmp_path, capsys):
                                "tcp://127.0.0.1:9"], capsys)
     assert code == 2 and len(stderr.strip().splitlines()) == 1 and "--scheduler" in stderr, stderr
     assert not out.exists()
+
+
+def test_the_progress_text_shows_the_running_runs_simulated_time(tmp_path, capsys):
+    """The bar's text: each started, unfinished run at the time of its latest snapshot; a finished
+    run and one not started are not shown."""
+    out = tmp_path / "sweep"
+    code, _, stderr = run_cli(["run", "plate", "--set", "geometry.np=8", *PLATE, "-o", out / "runs" / "np-8",
+                               "--quiet"], capsys)
+    assert code == 0, stderr
+    runs = [SweepRun("np-8", {}, {}, 0.01), SweepRun("np-10", {}, {}, 0.01)]
+    assert running_text(out, runs) == ""  # np-8 finished, np-10 not started
+    (out / "runs" / "np-8" / "summary.json").unlink()  # as if it were still running
+    assert running_text(out, runs) == "np-8: t = 0.01/0.01 s"

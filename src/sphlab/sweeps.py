@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .config import CaseError, parse_value
+from .io.run_folder import read_summary
 
 RESULTS_NAME = "results.csv"
 RUNS_DIR = "runs"
@@ -45,11 +46,12 @@ WORKER_ENV = {"SPHLAB_THREADS": "1", "OMP_NUM_THREADS": "1"}  # one core per run
 
 @dataclass(frozen=True)
 class SweepRun:
-    """One combination: its folder name, the varied keys' values and every key it sets."""
+    """One combination: its folder name, the varied keys' values, every key it sets and its end time (s)."""
 
     name: str
     values: dict[str, Any]
     overrides: dict[str, Any]
+    t_end: float = math.nan
 
 
 # -- the combinations ----------------------------------------------------------------------------
@@ -99,8 +101,8 @@ def combinations(case: str | Path, vary: dict[str, list[Any]], fixed: dict[str, 
     for combo in itertools.product(*vary.values()):
         values = dict(zip(vary, combo))
         overrides = {**fixed, **values}
-        resolve_case(case, overrides)  # raises CaseError for a bad key or value
-        runs.append(SweepRun(run_name(values), values, overrides))
+        params = resolve_case(case, overrides)[1]  # raises CaseError for a bad key or value
+        runs.append(SweepRun(run_name(values), values, overrides, float(params["time.t_end"])))
     names = [r.name for r in runs]
     if len(set(names)) < len(names):
         raise CaseError("two combinations give the same folder name; vary values that differ in their first "
@@ -161,7 +163,6 @@ def run_one(case: str, overrides: dict[str, Any], run_dir: str, stop_event: str 
     running one stops at its next call boundary with a checkpoint (status "interrupted")."""
     from .cases import load_case
     from .io.checkpoint import list_checkpoints
-    from .io.run_folder import read_summary
     from .runner import resumed_simulation, simulation_for
     from .simulation import Diverged, Interrupted, OutputError, WriteError
     task_threads()
@@ -348,7 +349,7 @@ def _run_all(client, case_ref: str, runs: list[SweepRun], out: Path, progress: b
     """Submit every run and collect the rows as they end; returns (rows, interrupted). On Ctrl-C
     the stop event is set: the runs not yet started are not started, the running ones stop with a
     checkpoint, and their rows are collected."""
-    from distributed import Event, as_completed, wait
+    from distributed import Event, wait
     previous = _previous_rows(out)
     event_name = STOP_EVENT.format(token=uuid.uuid4().hex)
     stop = Event(event_name, client=client)
@@ -377,8 +378,16 @@ def _run_all(client, case_ref: str, runs: list[SweepRun], out: Path, progress: b
 
     interrupted = False
     try:
-        for future in as_completed(futures):
-            collect(future)
+        pending = set(futures)
+        while pending:  # with a bar, every second: the simulated time of the running runs
+            try:
+                done, pending = wait(pending, timeout=1.0 if bar is not None else None, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            for future in done:
+                collect(future)
+            if bar is not None:
+                bar.set_postfix_str(running_text(out, [futures[f] for f in pending]))
     except KeyboardInterrupt:
         interrupted = True
         log("sweep interrupted: the runs not started are not started, the running ones stop with a checkpoint")
@@ -397,6 +406,34 @@ def _run_all(client, case_ref: str, runs: list[SweepRun], out: Path, progress: b
     missing = {"status": "cancelled", "steps": None, "wall_s": None, "worker": None,
                "message": "the sweep was interrupted", "metrics": {}}
     return [{"run": r.name, **r.values, **rows.get(r.name, missing)} for r in runs], interrupted
+
+
+def simulated_time(run_dir: str | Path) -> float | None:
+    """The simulated time (s) of a run's latest snapshot; None before its first."""
+    import h5py
+    from .io.snapshots import list_snapshots
+    files = list_snapshots(run_dir)
+    if not files:
+        return None
+    try:
+        with h5py.File(files[-1], "r") as f:
+            return float(f.attrs["t"])
+    except (OSError, KeyError):
+        return None
+
+
+def running_text(out: Path, runs: list[SweepRun], most: int = 3) -> str:
+    """Where the unfinished runs that have started are in simulated time, e.g.
+    ``alpha-0.1: t = 0.12/0.3 s`` (at most ``most`` of them), for the progress bar."""
+    parts = []
+    for r in runs:
+        folder = out / RUNS_DIR / r.name
+        if read_summary(folder).get("status") == "ok":
+            continue
+        t = simulated_time(folder)
+        if t is not None:
+            parts.append(f"{r.name}: t = {t:.3g}/{r.t_end:.3g} s")
+    return "; ".join(parts[:most]) + (f"; {len(parts) - most} more" if len(parts) > most else "")
 
 
 def _bar(total: int, progress: bool):
