@@ -205,3 +205,23 @@ def test_neighbour_lists_are_wide_enough_for_a_full_block():
     assert wide.shape == (2, block * (few + 1))
     # never wider than the particles there are (the direct search: one cell holds them all)
     assert near_buffer.py_func(near, np.array([5000]), 300).shape == (2, 300)
+
+
+def test_a_second_process_loads_the_heat_weights_instead_of_adding_an_entry(tmp_path):
+    """A compiled function that took the kernel as a function argument got a new cache entry in
+    every process (a dispatcher type in its key never matches another process's), and once many
+    processes (a sweep's workers) had added theirs, saving the index failed ("underlying object has
+    vanished") and the plate stopped running. With the kernel as a compile-time code, the second
+    process finds the first one's entry."""
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, SPHLAB_CACHE_DIR=str(tmp_path))
+    env.pop("NUMBA_CACHE_DIR", None)
+    code = ("import sphlab; c = sphlab.load_case('plate', overrides={'geometry.np': 8}); "
+            "c.scheme.prepare(c.particles)")
+    for _ in range(2):
+        done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+    entries = list(tmp_path.rglob("*_conduction_weights*.nbc"))
+    assert len(entries) == 1, [p.name for p in entries]

@@ -11,9 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import literally
 
-from .._jit import jit, prange
-from ..kernels import Kernel
+from .._jit import call_with_literals, jit, prange
+from ..kernels import Kernel, kernel_dwdr
 from ..neighbours import neighbour_lists
 from ..particles import FLUID, Particles
 from ..physics.energy import conduction_weight
@@ -21,8 +22,12 @@ from .base import Scheme
 
 
 @jit()
-def _conduction_weights(x, volume, h, diffusivity, dwdr, start, index, weight):
-    """k_ab of eq. (12) for every listed pair (static particles: computed once)."""
+def _conduction_weights(x, volume, h, diffusivity, kernel, start, index, weight):
+    """k_ab of eq. (12) for every listed pair (static particles: computed once). ``kernel``: the
+    kernel's code, a compile-time constant (a kernel function passed as an argument would put a
+    dispatcher type into Numba's cache index, which fails to save once several processes have
+    compiled it: "underlying object has vanished")."""
+    literally(kernel)
     for a in range(start.shape[0] - 1):
         for k in range(start[a], start[a + 1]):
             b = index[k]
@@ -31,7 +36,7 @@ def _conduction_weights(x, volume, h, diffusivity, dwdr, start, index, weight):
             r2 = r0 * r0 + r1 * r1
             r = np.sqrt(r2)
             # r_ab . grad_w_ab = r dW/dr
-            weight[k] = conduction_weight(volume[b], r * dwdr(r, h), r2, h, diffusivity)
+            weight[k] = conduction_weight(volume[b], r * kernel_dwdr(kernel, r, h), r2, h, diffusivity)
 
 
 @jit(parallel=True)
@@ -131,8 +136,8 @@ class HeatConduction(Scheme):
         self.index = index[: self.start[-1]].copy()
         self.weight = np.zeros(len(self.index))
         volume = particles.m / particles.rho
-        _conduction_weights(particles.x, volume, self.h, self.diffusivity, self.kernel.dwdr,
-                            self.start, self.index, self.weight)
+        call_with_literals(_conduction_weights, (4,), particles.x, volume, self.h, self.diffusivity,
+                           self.kernel.code, self.start, self.index, self.weight)
         self.rate = np.zeros(n_real)
 
     def stable_dt(self) -> float:
