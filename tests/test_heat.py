@@ -29,7 +29,7 @@ def conduction_on(x, kernel, h, alpha, T):
                             ghost_offset=np.zeros(0), ghost_scale=np.zeros(0))
     scheme.prepare(particles)
     rate = np.zeros(len(x))
-    conduction_rates(T, scheme.start, scheme.index, scheme.weight, rate)
+    conduction_rates(T, scheme.neighbour_table, scheme.weight_table, rate)
     return rate
 
 

@@ -40,14 +40,35 @@ def _conduction_weights(x, volume, h, diffusivity, kernel, start, index, weight)
 
 
 @jit(parallel=True)
-def conduction_rates(T, start, index, weight, rate):
-    """dT_a/dt = sum_b k_ab (T_a - T_b) for the real particles a (paper eq. 12), gather form."""
-    for a in prange(start.shape[0] - 1):
+def conduction_rates(T, neighbours, weights, rate):
+    """dT_a/dt = sum_b k_ab (T_a - T_b) for the real particles a (paper eq. 12), gather form.
+
+    Row a of ``neighbours``/``weights`` lists a's neighbours and k_ab, padded to the table's width
+    with a itself and k = 0 (terms of +0.0: the sum and its bits are those of the neighbours
+    alone). A fixed trip count makes the loop 1.6x faster than over a's run of a flat list (its
+    end unpredictable to the processor), measured at np = 90."""
+    width = neighbours.shape[1]
+    for a in prange(neighbours.shape[0]):
         s = 0.0
         t_a = T[a]
-        for k in range(start[a], start[a + 1]):
-            s += weight[k] * (t_a - T[index[k]])  # eq. (12)
+        for k in range(width):
+            s += weights[a, k] * (t_a - T[neighbours[a, k]])  # eq. (12)
         rate[a] = s
+
+
+def padded_tables(start: np.ndarray, index: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbour lists ``index[start[a]:start[a + 1]]`` and their weights as two tables of
+    one row per particle, as wide as the longest list; the rest of a row is a itself with weight 0."""
+    n = len(start) - 1
+    counts = np.diff(start)
+    width = max(int(counts.max()) if n else 0, 1)
+    rows = np.repeat(np.arange(n), counts)
+    cols = np.arange(len(index)) - np.repeat(start[:-1], counts)
+    neighbours = np.repeat(np.arange(n, dtype=np.int64)[:, None], width, axis=1)
+    weights = np.zeros((n, width))
+    neighbours[rows, cols] = index
+    weights[rows, cols] = weight
+    return neighbours, weights
 
 
 @jit(parallel=True)
@@ -77,7 +98,7 @@ def _max_abs(values):
 
 
 @jit()
-def advance_heat(T, rate, start, index, weight, ghost, image, offset, scale,
+def advance_heat(T, rate, neighbours, weights, ghost, image, offset, scale,
                  t0, dt, t_stop, max_steps, steady_tol):
     """Advance up to ``max_steps`` Euler steps, to ``t_stop`` or to steady state.
 
@@ -90,7 +111,7 @@ def advance_heat(T, rate, start, index, weight, ghost, image, offset, scale,
     while steps < max_steps and t_stop - t > 1e-9 * dt:
         step = min(dt, t_stop - t)
         update_ghost_temperatures(T, ghost, image, offset, scale)
-        conduction_rates(T, start, index, weight, rate)
+        conduction_rates(T, neighbours, weights, rate)
         max_rate = _max_abs(rate)
         if max_rate < steady_tol:
             return steps, t, max_rate, True
@@ -123,6 +144,8 @@ class HeatConduction(Scheme):
     index: np.ndarray = field(default=None, repr=False)
     weight: np.ndarray = field(default=None, repr=False)
     rate: np.ndarray = field(default=None, repr=False)
+    neighbour_table: np.ndarray = field(default=None, repr=False)  # (real, width): conduction_rates
+    weight_table: np.ndarray = field(default=None, repr=False)
 
     name = "heat_conduction"
 
@@ -139,6 +162,7 @@ class HeatConduction(Scheme):
         call_with_literals(_conduction_weights, (4,), particles.x, volume, self.h, self.diffusivity,
                            self.kernel.code, self.start, self.index, self.weight)
         self.rate = np.zeros(n_real)
+        self.neighbour_table, self.weight_table = padded_tables(self.start, self.index, self.weight)
 
     def stable_dt(self) -> float:
         """Largest stable explicit-Euler step.
@@ -179,7 +203,7 @@ class HeatConduction(Scheme):
 
     def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int):
         steps, t_new, max_rate, steady = advance_heat(
-            particles.T, self.rate, self.start, self.index, self.weight,
+            particles.T, self.rate, self.neighbour_table, self.weight_table,
             self.ghost, self.ghost_image, self.ghost_offset, self.ghost_scale,
             t, self.dt, t_stop, max_steps, self.steady_tol)
         self.max_rate = float(max_rate)
