@@ -14,6 +14,8 @@ from sphlab.io import run_folder
 from sphlab.cli import main
 from sphlab.config import CaseError
 
+from conftest import headless_chromium
+
 TINY = {"geometry.dx": 0.012, "geometry.tank_length": 0.4, "time.t_end": 0.04, "output.every": 0.01,
         "output.vtk": False}
 
@@ -55,14 +57,6 @@ def copy_dir(run_dir, tmp_path) -> Path:
     return Path(shutil.copytree(run_dir, tmp_path / "db"))
 
 
-def _chromium() -> str | None:
-    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
-
-
 def test_run_writes_report_figures_and_animation(run_dir):
     assert (run_dir / "report.html").is_file()
     assert (run_dir / "plots" / "fields.png").is_file()
@@ -86,20 +80,8 @@ def test_report_references_every_png(copy_dir):
 
 
 def test_report_in_headless_chromium(run_dir, tmp_path):
-    browser = _chromium()
-    if browser is None or shutil.which("chromedriver") is None:
-        pytest.skip("chromium and chromedriver are not installed (Debian: apt-get install chromium chromium-driver)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = browser
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                "--window-size=1280,2000"):
-        options.add_argument(arg)
-    driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=options)
+    driver = headless_chromium(1280, 2000)
     try:
-        driver.set_page_load_timeout(60)
         driver.get((run_dir / "report.html").resolve().as_uri())
         state = driver.execute_script(
             "return Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth]);")

@@ -195,6 +195,37 @@ def cmd_sweep(args) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number from 0 to 65535 (0: any free port)")
+    return value
+
+
+def cmd_lab(args) -> int:
+    try:
+        import bokeh  # noqa: F401
+    except ImportError:
+        print('sphlab: error: sphlab lab needs Bokeh; install it with: python -m pip install "bokeh>=3.4"',
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    from .lab import serve
+    root = Path(args.root)
+    if root.exists() and not root.is_dir():
+        print(f"sphlab: error: --root {root} exists and is not a folder; expected a folder for the lab's runs",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        return serve(args.port, args.host, open_browser=not args.no_browser, root=root, max_runs=args.max_runs)
+    except OSError as exc:  # the port is taken, the host is not this machine's
+        print(f"sphlab: error: the lab cannot listen on {args.host}:{args.port} ({exc.strerror or exc}); "
+              f"choose another --port or --host", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
 def cmd_bench(args) -> int:
     """Run the benchmarks package of a source checkout (``python -m benchmarks``) from here."""
     import importlib
@@ -294,6 +325,15 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster of this scheduler")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("lab", help="the laboratory live in the browser")
+    p.add_argument("--port", type=_port, default=5006, metavar="N", help="port to listen on (default 5006; 0: any free port)")
+    p.add_argument("--host", default="127.0.0.1", metavar="HOST",
+                   help="address to listen on (default 127.0.0.1, this machine only)")
+    p.add_argument("--no-browser", action="store_true", help="do not open a browser (print the address only)")
+    p.add_argument("--root", default="runs/lab", metavar="DIR", help="folder of the lab's run folders (default runs/lab)")
+    p.add_argument("--max-runs", type=_positive_int, default=4, metavar="N", help="runs at once at most (default 4)")
+    p.set_defaults(func=cmd_lab)
 
     # every option after `bench` goes to the benchmarks (`sphlab bench --help` lists them)
     p = sub.add_parser("bench", help="speed and scaling benchmarks (from a source folder)",

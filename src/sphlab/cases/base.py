@@ -80,6 +80,34 @@ class Criterion:
 
 
 
+@dataclass(frozen=True)
+class LivePlot:
+    """One live comparison of a case with its reference, drawn while it runs (``sphlab lab``):
+    the axes, the reference (measured points or an exact curve, fixed for the run) and how the
+    run's own curve is drawn. Numbers only: the page draws them."""
+
+    title: str
+    x_label: str
+    y_label: str
+    reference: tuple[np.ndarray, np.ndarray]
+    reference_label: str
+    reference_style: str = "points"  # "points" (measurements) or "line" (an exact solution)
+    run_style: str = "line"  # the run's curve: "line" (a probe series) or "points" (particles)
+    invert_y: bool = False
+    legend: str = "top_left"  # where the legend hides nothing (a Bokeh legend location)
+
+
+@dataclass(frozen=True)
+class LiveCurve:
+    """The run's curve of one :class:`LivePlot` now, and where the reference moves with time
+    (the plate's transient series) the reference at this time, at ``x_ref``."""
+
+    x: np.ndarray
+    y: np.ndarray
+    x_ref: np.ndarray | None = None
+    y_ref: np.ndarray | None = None
+
+
 def constant(value: float) -> Callable[[dict, dict], float]:
     """A limit that does not depend on the run."""
     return lambda params, summary: value
@@ -127,6 +155,16 @@ class CaseDefinition:
         """The case's metrics for summary.json (from the probe series, ``sim.probes``, and the
         final state)."""
         return {}
+
+    def live_plots(self, case: Case) -> list[LivePlot]:
+        """The comparisons ``sphlab lab`` draws while a run of ``case`` goes on (its folder's
+        ``live.py``); none by default."""
+        return []
+
+    def live_curves(self, sim) -> list[LiveCurve]:
+        """The run's curves now, one per :meth:`live_plots` entry (called between compiled calls,
+        on the run's thread)."""
+        return []
 
     def stop_reason(self, sim) -> str | None:
         """A reason to stop early (e.g. steady state), or None."""

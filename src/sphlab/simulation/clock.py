@@ -19,6 +19,7 @@ class StepClock:
     anchor_t: float = 0.0
     anchor_steps: int = 0
     steps_per_call: int = 16  # the first call includes loading (or compiling) the kernels
+    call_wall_s: float = CALL_WALL_S  # aim of a call's wall time (the lab's live view asks for shorter calls)
 
     def advance(self, scheme, particles, t: float, t_stop: float) -> tuple[int, float, bool]:
         """One compiled call from ``t`` towards ``t_stop``; returns (steps taken, the new time,
@@ -57,9 +58,10 @@ class StepClock:
         self.anchor_t, self.anchor_steps = t, 0
 
     def size_calls(self, steps: int, elapsed: float, first: bool) -> None:
-        """Aim at :data:`CALL_WALL_S` of work per call, so that the bar moves and a signal is
-        handled promptly (the first call, which loads the kernels, sets 256 steps)."""
+        """Aim at ``call_wall_s`` (:data:`CALL_WALL_S`) of work per call, so that the bar moves and
+        a signal is handled promptly (the first call, which loads the kernels, sets 256 steps).
+        The steps themselves never depend on the calls' size (:mod:`.loop`)."""
         if first:
             self.steps_per_call = 256
         elif steps > 0 and elapsed > 0:
-            self.steps_per_call = int(min(max(steps * CALL_WALL_S / elapsed, 1), 1_000_000))
+            self.steps_per_call = int(min(max(steps * self.call_wall_s / elapsed, 1), 1_000_000))

@@ -35,13 +35,14 @@ from typing import Any
 
 import numpy as np
 
-from ..base import Case, CaseDefinition, schema_with
+from ..base import Case, CaseDefinition, LiveCurve, LivePlot, schema_with
 from ...config import CaseError, Param
 from ...schemes.fluid import WeaklyCompressible
 from ...particles import FLUID, Particles
 from ...reference import martin_moyce
 from ...reference.hydrostatic import tait_density, tait_hydrostatic_pressure
 from . import acceptance as validation
+from . import live
 from ..water import FLUID_SCHEMA, box_walls, fluid_model
 
 PRESETS = {
@@ -176,6 +177,12 @@ class DamBreakCase(CaseDefinition):
         front = surge_front(x[floor, 0], dx)
         height = x[wall, 1].max() + 0.5 * dx if np.any(wall) else 0.0
         return {"front": {"t": sim.t, "x": float(front)}, "height": {"t": sim.t, "h": float(height)}}
+
+    def live_plots(self, case: Case) -> list[LivePlot]:
+        return live.live_plots(case)
+
+    def live_curves(self, sim) -> list[LiveCurve]:
+        return live.live_curves(sim)
 
     def finish(self, sim) -> dict[str, Any]:
         series = sim.probes.columns("front")

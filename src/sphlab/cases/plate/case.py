@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 
 from . import acceptance as validation
-from ..base import Case, CaseDefinition, schema_with
+from . import live
+from ..base import Case, CaseDefinition, LiveCurve, LivePlot, schema_with
 from ...config import CaseError, Param
 from ...kernels import get_kernel
 from ...particles import FLUID, VIRTUAL, Particles
@@ -165,6 +166,12 @@ class PlateCase(CaseDefinition):
             return plate_steady(x[:, 0], x[:, 1], **kw)
         return plate_transient(x[:, 0], x[:, 1], t, diffusivity=params["physics.diffusivity"],
                                T_initial=params["initial.T"], **kw)
+
+    def live_plots(self, case: Case) -> list[LivePlot]:
+        return live.live_plots(case)
+
+    def live_curves(self, sim) -> list[LiveCurve]:
+        return live.live_curves(sim)
 
     def finish(self, sim) -> dict[str, Any]:
         p, params = sim.particles, sim.case.params

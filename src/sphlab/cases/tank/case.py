@@ -18,12 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from ..base import Case, CaseDefinition, schema_with
+from ..base import Case, CaseDefinition, LiveCurve, LivePlot, schema_with
 from ...config import Param
 from ...schemes.fluid import WeaklyCompressible
 from ...particles import FLUID, Particles
 from ...reference.hydrostatic import linear_hydrostatic_pressure, tait_density, tait_hydrostatic_pressure
 from . import acceptance as validation
+from . import live
 from ..water import FLUID_SCHEMA, box_walls, fluid_model
 
 METRIC_WINDOW = 0.5  # s: pressure errors are averaged over the last 0.5 s (the floor pressure rings)
@@ -137,6 +138,12 @@ class TankCase(CaseDefinition):
             "kinetic_energy": float(0.5 * np.sum(p.m[fluid] * speed2)),
             "max_speed": float(np.sqrt(speed2.max())),
         }}
+
+    def live_plots(self, case: Case) -> list[LivePlot]:
+        return live.live_plots(case)
+
+    def live_curves(self, sim) -> list[LiveCurve]:
+        return live.live_curves(sim)
 
     def finish(self, sim) -> dict[str, Any]:
         d = sim.probes.columns("tank")

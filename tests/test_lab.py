@@ -1,0 +1,301 @@
+"""`sphlab lab`: the runs behind the page (in this process), the page's document (without a
+browser), and the page itself in headless Chromium against a real `sphlab lab` server process."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from bokeh.document import Document
+
+import sphlab
+from sphlab.cases import load_case
+from sphlab.io.run_folder import read_summary
+from sphlab.io.snapshots import list_snapshots, read_snapshot
+from sphlab.lab.page import LabPage
+from sphlab.lab.runs import LabRuns, RunLimit
+
+from conftest import headless_chromium
+
+SHORT = {"time.t_end": 0.02, "output.plots": False, "output.vtk": False}  # 300 steps, about 0.2 s
+
+
+def wait_for(predicate, timeout: float, what: str, step: float = 0.05):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(step)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def final_state(run_dir: Path) -> dict:
+    t, _, fields = read_snapshot(list_snapshots(run_dir)[-1])
+    return {"t": t, **fields}
+
+
+# the runs ---------------------------------------------------------------------------------------
+def test_a_lab_run_gives_the_same_bits_as_sphlab_run(tmp_path):
+    """The lab's shorter calls and its frames change nothing: the final state and the probes of a
+    dam break run in the lab are those of `sphlab.run`, bit for bit (the determinism promise of
+    the time loop: the steps never depend on where the calls stop)."""
+    runs = LabRuns(tmp_path / "lab")
+    run = runs.start(load_case("dambreak", SHORT), "pressure")
+    run.join(120)
+    assert run.outcome == "finished", run.message
+    assert run.latest().seq >= 2 and run.latest().t == pytest.approx(0.02)  # frames, the last one final
+    alone = sphlab.run(load_case("dambreak", SHORT), out=tmp_path / "alone").run_dir
+    a, b = final_state(run.run_dir), final_state(alone)
+    assert a.keys() == b.keys()
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    for name in ("front.csv", "height.csv"):
+        assert (run.run_dir / "probes" / name).read_text() == (alone / "probes" / name).read_text()
+    assert read_summary(run.run_dir)["metrics"] == read_summary(alone)["metrics"]
+
+
+def test_pause_holds_the_run_and_resume_finishes_it(tmp_path):
+    runs = LabRuns(tmp_path / "lab")
+    run = runs.start(load_case("dambreak", {**SHORT, "time.t_end": 0.05}), "speed")
+    wait_for(lambda: run.latest() is not None and run.latest().steps > 0, 120, "the first steps")
+    run.pause()
+    time.sleep(0.3)  # a call under way ends, and its frame arrives
+    held = run.latest().seq
+    time.sleep(0.5)
+    assert run.state == "paused" and run.latest().seq == held
+    run.resume()
+    run.join(120)
+    assert run.outcome == "finished" and run.latest().seq > held and run.summary["steps"] > 0
+
+
+def test_stop_writes_a_checkpoint_that_resumes_and_names_no_path(tmp_path):
+    runs = LabRuns(tmp_path / "lab")
+    run = runs.start(load_case("dambreak", {**SHORT, "time.t_end": 0.2}), "pressure")
+    wait_for(lambda: run.latest() is not None and run.latest().steps > 0, 120, "the first steps")
+    run.stop()
+    run.join(60)
+    assert run.outcome == "stopped"
+    assert read_summary(run.run_dir)["status"] == "interrupted"
+    assert str(tmp_path) not in run.message and run.name in run.message  # the page never names a path
+    resumed = sphlab.resume(run.run_dir)  # an ordinary run folder
+    assert resumed.summary["status"] == "ok" and resumed.summary["t_end"] == pytest.approx(0.2)
+
+
+def test_at_most_max_runs_at_once(tmp_path):
+    runs = LabRuns(tmp_path / "lab", max_runs=1)
+    first = runs.start(load_case("dambreak", {**SHORT, "time.t_end": 0.2}), "pressure")
+    try:
+        with pytest.raises(RunLimit, match="the most this lab runs at once"):
+            runs.start(load_case("dambreak", SHORT), "pressure")
+    finally:
+        runs.stop_all()
+    assert first.outcome == "stopped"
+    runs.start(load_case("dambreak", SHORT), "pressure").join(120)  # a slot is free again
+
+
+# the page's document, without a browser ---------------------------------------------------------
+def cli_error(*sets: str) -> str:
+    """The one line `sphlab run dambreak --set ...` prints for bad input (exit status 2)."""
+    args = [a for s in sets for a in ("--set", s)]
+    proc = subprocess.run([sys.executable, "-m", "sphlab.cli", "run", "dambreak", *args], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2
+    return proc.stderr.strip().removeprefix("sphlab: error: ")
+
+
+def test_a_bad_value_is_refused_beside_its_field_with_the_command_line_message(tmp_path):
+    (tmp_path / "lab").mkdir()
+    page = LabPage(LabRuns(tmp_path / "lab"), Document())
+    page.controls.inputs["geometry.dx"].value = "-1"
+    page.start("A")
+    assert page.controls.errors["geometry.dx"].text == cli_error("geometry.dx=-1")
+    assert page.slots["A"].run is None and not any((tmp_path / "lab").iterdir())  # nothing started
+    # a check across keys names its key too: the message goes beside it
+    page.controls.inputs["geometry.dx"].value = "0.2"
+    page.start("A")
+    key = page.controls.key_named_in(page.message.text)
+    assert key is not None and page.controls.errors[key].text == cli_error("geometry.dx=0.2")
+    assert page.slots["A"].run is None
+
+
+def test_controls_are_the_schema(tmp_path):
+    """Every key of every case is a control, titled with its unit, its help the key's documentation."""
+    page = LabPage(LabRuns(tmp_path / "lab"), Document())
+    for name, definition in sphlab.cases.CASES.items():
+        page.choose_case(name)
+        assert list(page.controls.inputs) == list(definition.schema)
+        for key, param in definition.schema.items():
+            widget = page.controls.inputs[key]
+            text = widget.label if hasattr(widget, "label") else f"{widget.title} {widget.description}"
+            assert key in text and (param.unit in text)
+    page.choose_case("dambreak")
+    page.controls.inputs["preset"].value = "paper"  # a preset shows its values
+    assert page.controls.inputs["time.integrator"].value == "symplectic_euler"
+
+
+# the page in headless Chromium ------------------------------------------------------------------
+FIND = """
+const name = arguments[0];
+function find(root) {
+  for (const el of root.querySelectorAll('*')) {
+    if (el.classList && el.classList.contains(name)) return el;
+    if (el.shadowRoot) { const f = find(el.shadowRoot); if (f) return f; }
+  }
+  return null;
+}
+return find(document);
+"""
+"""The element with a CSS class, through the shadow roots Bokeh draws its widgets in."""
+
+
+class Lab:
+    """A `sphlab lab` server process on a free port."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        self.proc = subprocess.Popen([sys.executable, "-m", "sphlab.cli", "lab", "--port", "0", "--no-browser",
+                                      "--root", str(root)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline()
+        assert line.startswith("sphlab lab: http://127.0.0.1:"), line + self.proc.stderr.read()
+        self.url = line.split()[-1]
+
+    def interrupt(self) -> int:
+        self.proc.send_signal(signal.SIGINT)
+        return self.proc.wait(60)
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(10)
+
+
+@pytest.fixture
+def lab(tmp_path):
+    server = Lab(tmp_path / "lab")
+    yield server
+    server.kill()
+
+
+class Page:
+    """The lab's page in a browser: real clicks and inputs, the document read through BokehJS."""
+
+    def __init__(self, driver, url: str):
+        self.driver = driver
+        driver.get(url)
+        wait_for(lambda: driver.execute_script(
+            "return !!(window.Bokeh && Bokeh.documents.length && Bokeh.documents[0].get_model_by_name('control:geometry.dx'))"),
+            60, "the page")
+
+    def element(self, css_class: str, inner: str):
+        host = wait_for(lambda: self.driver.execute_script(FIND, css_class), 10, css_class)
+        return self.driver.execute_script(f"return arguments[0].shadowRoot.querySelector('{inner}')", host)
+
+    def type(self, key: str, text: str) -> None:
+        """Type into a key's input as a user does (the value is sent on change)."""
+        name = "control-" + key.replace(".", "-")
+        box = self.element(name, "input")
+        self.driver.execute_script("arguments[0].value = arguments[1]; arguments[0].dispatchEvent(new Event('change'))",
+                                   box, text)
+        wait_for(lambda: self.model(f"control:{key}", "value") == text, 10, f"{key} = {text}")
+
+    def click(self, label: str) -> None:
+        self.element(f"button-{label}", "button").click()
+
+    def model(self, name: str, attribute: str):
+        return self.driver.execute_script(
+            f"const m = Bokeh.documents[0].get_model_by_name(arguments[0]); return m ? m.{attribute} : null;", name)
+
+    def canvas_hash(self, css_class: str) -> int:
+        """A checksum of the pixels of a plot (what is drawn)."""
+        return self.driver.execute_script("""
+            function canvases(root, out) {
+              for (const el of root.querySelectorAll('*')) {
+                if (el.tagName == 'CANVAS') out.push(el);
+                if (el.shadowRoot) canvases(el.shadowRoot, out);
+              }
+              return out;
+            }
+            let sum = 0;
+            for (const c of canvases(arguments[0].shadowRoot, [])) {
+              if (!c.width || !c.height) continue;
+              const pixels = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+              for (let i = 0; i < pixels.length; i += 4) { sum = (sum * 31 + pixels[i] + 7 * pixels[i + 1]) % 1000000007; }
+            }
+            return sum;""", self.driver.execute_script(FIND, css_class))
+
+
+def test_the_dam_break_runs_live_in_the_browser(lab, tmp_path):
+    """Pick the dam break, set time.t_end = 0.05, press Run A: frames arrive (the drawn view
+    changes), the surge-front curve grows over Martin & Moyce's points, the metrics appear with
+    their limits when it ends, and the run folder is an ordinary one with its summary."""
+    driver = headless_chromium(1500, 1100)
+    try:
+        page = Page(driver, lab.url)
+        assert driver.title == "sphlab lab"
+        page.element("sphlab-control", "select")  # the controls are drawn
+        page.type("time.t_end", "0.05")
+        page.click("run-a")
+        wait_for(lambda: page.model("status-A", "text") and "drawn" in page.model("status-A", "text"), 120,
+                 "the first frame")
+        first_view, first_curve = page.canvas_hash("view-A"), page.model("curve-A-0", "data.x.length")
+        shot = tmp_path / "lab-running.png"
+        driver.save_screenshot(str(shot))  # the running dam break
+        wait_for(lambda: page.model("results-A", "text"), 120, "the end of the run")
+        results = page.model("results-A", "text")
+        assert "finished" in results and "front_rmse_vs_martin_moyce_T2.5" in results and "pass" in results
+        assert page.canvas_hash("view-A") != first_view, "the drawn view did not change"
+        assert page.model("curve-A-0", "data.x.length") > max(first_curve, 1), "the surge-front curve did not grow"
+        assert driver.execute_script("return Object.values(window.sphlab_frames)[0].count") >= 3  # frames arrived
+        fluid = load_case("dambreak", {"time.t_end": 0.05}).particles.counts()["fluid"]
+        assert f"{fluid} particles drawn" in page.model("status-A", "text")  # every fluid particle
+        assert shot.stat().st_size > 10_000
+        assert "report.html" in results and str(lab.root) not in results  # a link, never a path
+        (run_dir,) = [p for p in lab.root.iterdir() if p.is_dir()]
+        summary = read_summary(run_dir)
+        assert summary["status"] == "ok" and summary["t_end"] == pytest.approx(0.05)
+        report = driver.execute_script("return location.origin") + "/runs/" + run_dir.name + "/report.html"
+        driver.get(report)
+        assert "dambreak" in driver.title
+    finally:
+        driver.quit()
+    assert lab.interrupt() in (0, 130)
+
+
+def test_a_bad_value_shows_its_message_in_the_page_and_starts_nothing(lab):
+    driver = headless_chromium(1500, 1100)
+    try:
+        page = Page(driver, lab.url)
+        page.type("geometry.dx", "-1")
+        page.click("run-a")
+        message = wait_for(lambda: page.model("error:geometry.dx", "text"), 10, "the message beside geometry.dx")
+        assert message == cli_error("geometry.dx=-1")
+        time.sleep(0.5)
+        assert page.model("status-A", "text") is None and not any(lab.root.iterdir())
+    finally:
+        driver.quit()
+
+
+def test_closing_the_page_stops_its_run_and_sigint_stops_the_server(lab):
+    driver = headless_chromium(1500, 1100)
+    try:
+        page = Page(driver, lab.url)
+        page.type("time.t_end", "5.0")
+        page.click("run-a")
+        wait_for(lambda: page.model("status-A", "text") and "drawn" in page.model("status-A", "text"), 120, "the first frame")
+    finally:
+        driver.quit()
+    (run_dir,) = [p for p in lab.root.iterdir() if p.is_dir()]
+    summary = wait_for(lambda: (run_dir / "summary.json").is_file() and read_summary(run_dir), 30,
+                       "the run to stop after the tab closed")
+    assert summary["status"] == "interrupted" and summary["t_end"] < 5.0
+    assert list((run_dir / "checkpoints").glob("*.h5"))  # it can be resumed
+    code = lab.interrupt()
+    assert code in (0, 130)
+    out = subprocess.run(["pgrep", "-f", str(lab.root)], capture_output=True, text=True)
+    assert out.stdout.strip() == "", "a process of the lab is still running"
