@@ -37,7 +37,7 @@ import sys
 import time
 from pathlib import Path
 
-SECTIONS = ("cases", "step", "search", "compile", "memory", "peers")
+SECTIONS = ("cases", "step", "search", "compile", "memory", "peers", "lab")
 
 
 def _int_list(text: str) -> list[int]:
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m benchmarks") -> i
     if args.repeat < 1:
         print("benchmarks: error: --repeat must be at least 1", file=sys.stderr)
         return 2
-    from . import cases, memory, peers, search, startup, step
+    from . import cases, lab, memory, peers, search, startup, step
     from .common import RESULTS_DIR, describe_machine, format_table, log, machine_info, threading_layer, write_json
 
     bad = [i for i in args.integrators if i not in step.EVALUATIONS]
@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m benchmarks") -> i
         import numba
         numba.set_num_threads(args.threads)
     runners = {"cases": cases.run, "step": step.run, "search": search.run, "compile": startup.run,
-               "memory": memory.run, "peers": peers.run}
+               "memory": memory.run, "peers": peers.run, "lab": lab.run}
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out = Path(args.output) if args.output else RESULTS_DIR / f"{stamp}.json"
     machine = machine_info()

@@ -11,24 +11,13 @@ os.environ[STRICT_ENV] = "1"
 
 
 def headless_chromium(width: int = 1280, height: int = 2000):
-    """A selenium driver of headless Chromium (Debian: apt-get install chromium chromium-driver);
-    the test is skipped where they are missing (CI installs them and refuses to run without)."""
-    import shutil
-
+    """A selenium driver of headless Chromium (:func:`sphlab.lab.headless.headless_chromium`); the
+    test is skipped where it is missing (CI installs it and refuses to run without)."""
     import pytest
 
-    browser = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
-                    if shutil.which(n)), None)
-    if browser is None or shutil.which("chromedriver") is None:
-        pytest.skip("chromium and chromedriver are not installed (Debian: apt-get install chromium chromium-driver)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
+    from sphlab.lab.headless import BrowserMissing, headless_chromium as driver
 
-    options = webdriver.ChromeOptions()
-    options.binary_location = browser
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                f"--window-size={width},{height}"):
-        options.add_argument(arg)
-    driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=options)
-    driver.set_page_load_timeout(60)
-    return driver
+    try:
+        return driver(width, height)
+    except BrowserMissing as exc:
+        pytest.skip(str(exc))

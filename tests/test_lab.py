@@ -3,7 +3,6 @@ browser), and the page itself in headless Chromium against a real `sphlab lab` s
 
 from __future__ import annotations
 
-import signal
 import subprocess
 import sys
 import time
@@ -18,21 +17,12 @@ from sphlab.cases import load_case
 from sphlab.io.run_folder import read_summary
 from sphlab.io.snapshots import list_snapshots, read_snapshot
 from sphlab.lab.page import LabPage
+from sphlab.lab.headless import Lab, Page, wait_for
 from sphlab.lab.runs import LabRuns, RunLimit
 
 from conftest import headless_chromium
 
 SHORT = {"time.t_end": 0.02, "output.plots": False, "output.vtk": False}  # 300 steps, about 0.2 s
-
-
-def wait_for(predicate, timeout: float, what: str, step: float = 0.05):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(step)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 def final_state(run_dir: Path) -> dict:
@@ -140,94 +130,11 @@ def test_controls_are_the_schema(tmp_path):
 
 
 # the page in headless Chromium ------------------------------------------------------------------
-FIND = """
-const name = arguments[0];
-function find(root) {
-  for (const el of root.querySelectorAll('*')) {
-    if (el.classList && el.classList.contains(name)) return el;
-    if (el.shadowRoot) { const f = find(el.shadowRoot); if (f) return f; }
-  }
-  return null;
-}
-return find(document);
-"""
-"""The element with a CSS class, through the shadow roots Bokeh draws its widgets in."""
-
-
-class Lab:
-    """A `sphlab lab` server process on a free port."""
-
-    def __init__(self, root: Path):
-        self.root = root
-        self.proc = subprocess.Popen([sys.executable, "-m", "sphlab.cli", "lab", "--port", "0", "--no-browser",
-                                      "--root", str(root)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        line = self.proc.stdout.readline()
-        assert line.startswith("sphlab lab: http://127.0.0.1:"), line + self.proc.stderr.read()
-        self.url = line.split()[-1]
-
-    def interrupt(self) -> int:
-        self.proc.send_signal(signal.SIGINT)
-        return self.proc.wait(60)
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(10)
-
-
 @pytest.fixture
 def lab(tmp_path):
     server = Lab(tmp_path / "lab")
     yield server
     server.kill()
-
-
-class Page:
-    """The lab's page in a browser: real clicks and inputs, the document read through BokehJS."""
-
-    def __init__(self, driver, url: str):
-        self.driver = driver
-        driver.get(url)
-        wait_for(lambda: driver.execute_script(
-            "return !!(window.Bokeh && Bokeh.documents.length && Bokeh.documents[0].get_model_by_name('control:geometry.dx'))"),
-            60, "the page")
-
-    def element(self, css_class: str, inner: str):
-        host = wait_for(lambda: self.driver.execute_script(FIND, css_class), 10, css_class)
-        return self.driver.execute_script(f"return arguments[0].shadowRoot.querySelector('{inner}')", host)
-
-    def type(self, key: str, text: str) -> None:
-        """Type into a key's input as a user does (the value is sent on change)."""
-        name = "control-" + key.replace(".", "-")
-        box = self.element(name, "input")
-        self.driver.execute_script("arguments[0].value = arguments[1]; arguments[0].dispatchEvent(new Event('change'))",
-                                   box, text)
-        wait_for(lambda: self.model(f"control:{key}", "value") == text, 10, f"{key} = {text}")
-
-    def click(self, label: str) -> None:
-        self.element(f"button-{label}", "button").click()
-
-    def model(self, name: str, attribute: str):
-        return self.driver.execute_script(
-            f"const m = Bokeh.documents[0].get_model_by_name(arguments[0]); return m ? m.{attribute} : null;", name)
-
-    def canvas_hash(self, css_class: str) -> int:
-        """A checksum of the pixels of a plot (what is drawn)."""
-        return self.driver.execute_script("""
-            function canvases(root, out) {
-              for (const el of root.querySelectorAll('*')) {
-                if (el.tagName == 'CANVAS') out.push(el);
-                if (el.shadowRoot) canvases(el.shadowRoot, out);
-              }
-              return out;
-            }
-            let sum = 0;
-            for (const c of canvases(arguments[0].shadowRoot, [])) {
-              if (!c.width || !c.height) continue;
-              const pixels = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-              for (let i = 0; i < pixels.length; i += 4) { sum = (sum * 31 + pixels[i] + 7 * pixels[i + 1]) % 1000000007; }
-            }
-            return sum;""", self.driver.execute_script(FIND, css_class))
 
 
 def test_the_dam_break_runs_live_in_the_browser(lab, tmp_path):

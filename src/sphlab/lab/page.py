@@ -106,7 +106,7 @@ class ParticlePicture:
         self.width, self.height = pixels
         self.sx = self.width / (x_range[1] - x_range[0])
         self.sy = self.height / (y_range[1] - y_range[0])
-        self.side_x, self.side_y = max(int(round(dx * self.sx)), 1), max(int(round(dx * self.sy)), 1)
+        self.side_x, self.side_y = max(int(np.ceil(dx * self.sx)), 1), max(int(np.ceil(dx * self.sy)), 1)  # no gaps
         self.dx = dx
         self.background = np.zeros((self.height, self.width), dtype=np.uint32)  # transparent
         if walls.size:
