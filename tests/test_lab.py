@@ -206,3 +206,42 @@ def test_closing_the_page_stops_its_run_and_sigint_stops_the_server(lab):
     assert code in (0, 130)
     out = subprocess.run(["pgrep", "-f", str(lab.root)], capture_output=True, text=True)
     assert out.stdout.strip() == "", "a process of the lab is still running"
+
+
+@pytest.mark.parametrize("name, settings", [
+    ("tank", {"time.t_end": 0.02, "output.plots": False, "output.vtk": False}),
+    ("plate", {"geometry.np": 20, "time.t_end": 0.05, "output.plots": False, "output.vtk": False}),
+    ("dambreak", SHORT),
+])
+def test_the_live_comparison_of_each_case_follows_its_reference(tmp_path, name, settings):
+    """The last frame's curves against the case's reference (what the page draws over it):
+    the tank's particle pressures against rho0 g (H - y) within 3 % of rho0 g H (measured 1.1 %
+    at t = 0.02 s: the Tait fluid's compressibility and the particles next to the walls; the
+    tank's own metric limit is 5 %); the plate's centre line against the transient Fourier series
+    at the same time within 1 % of the top temperature (20 x 20 particles, 0.05 s: measured
+    0.12 %; a term dropped from the SPH Laplacian, or a reference at the wrong time, is off by
+    several per cent); the dam break's
+    front starting at Z = x/a = 1 (the column's width, within half a particle spacing) and never
+    behind it."""
+    case = load_case(name, settings)
+    plots = case.definition.live_plots(case)
+    run = LabRuns(tmp_path / "lab").start(case, "")
+    run.join(120)
+    assert run.outcome == "finished", run.message
+    curves = run.latest().curves
+    assert len(curves) == len(plots) >= 1
+    params = case.params
+    if name == "tank":
+        p, depth = curves[0].x, curves[0].y
+        scale = params["physics.rho0"] * params["physics.gravity"] * params["geometry.depth"]
+        exact = np.interp(depth, plots[0].reference[1], plots[0].reference[0])
+        assert p.size == case.particles.counts()["fluid"]
+        assert np.max(np.abs(p - exact)) < 0.03 * scale
+    elif name == "plate":
+        c = curves[0]
+        assert c.y_ref is not None and np.array_equal(c.x, c.x_ref)
+        assert np.max(np.abs(c.y - c.y_ref)) < 0.01 * params["boundary.T_top"]
+    else:
+        Z = curves[0].y
+        half = 0.5 * case.info["dx"] / case.info["column_width"]
+        assert abs(Z[0] - 1.0) < half and np.all(np.diff(Z) >= -half) and Z[-1] > Z[0]

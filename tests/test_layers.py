@@ -15,6 +15,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "sphlab"
 ABOVE_THE_LOOP = ("sphlab.post", "sphlab.runner", "sphlab.validate", "sphlab.study", "sphlab.reproduce", "sphlab.sweeps",
+                  "sphlab.lab",
                   "sphlab.cli")
 
 

@@ -168,10 +168,10 @@ class PlateCase(CaseDefinition):
                                T_initial=params["initial.T"], **kw)
 
     def live_plots(self, case: Case) -> list[LivePlot]:
-        return live.live_plots(case)
+        return live.live_plots(case, self.reference_field)
 
     def live_curves(self, sim) -> list[LiveCurve]:
-        return live.live_curves(sim)
+        return live.live_curves(sim, self.reference_field)
 
     def finish(self, sim) -> dict[str, Any]:
         p, params = sim.particles, sim.case.params
