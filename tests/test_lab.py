@@ -245,3 +245,35 @@ def test_the_live_comparison_of_each_case_follows_its_reference(tmp_path, name, 
         Z = curves[0].y
         half = 0.5 * case.info["dx"] / case.info["column_width"]
         assert abs(Z[0] - 1.0) < half and np.all(np.diff(Z) >= -half) and Z[-1] > Z[0]
+
+
+def test_a_diverging_run_shows_its_message_under_its_view(tmp_path):
+    """time.dt = 0.01 s, far above the dam break's stable step, diverges at once: the page shows
+    the time loop's one-line message (the step, the particles, the cause) and names no path;
+    its run folder keeps the snapshots written before, with "status": "diverged"."""
+    (tmp_path / "lab").mkdir()
+    page = LabPage(LabRuns(tmp_path / "lab"), Document())
+    for key, text in (("time.dt", "0.01"), ("geometry.dx", "0.0114"), ("time.t_end", "0.02"),
+                      ("output.plots", None)):
+        if text is None:
+            page.controls.inputs[key].active = False
+        else:
+            page.controls.inputs[key].value = text
+    page.start("A")
+    run = page.slots["A"].run
+    assert run is not None, page.message.text
+    run.join(120)
+    page.update()
+    text = page.slots["A"].results.text
+    assert run.outcome == "diverged" and "run diverged at step" in text
+    assert str(tmp_path) not in text
+    assert read_summary(run.run_dir)["status"] == "diverged"
+
+
+def test_a_port_in_use_is_one_line_and_exit_status_2(lab):
+    port = lab.url.rstrip("/").rsplit(":", 1)[1]
+    proc = subprocess.run([sys.executable, "-m", "sphlab.cli", "lab", "--port", port, "--no-browser", "--root",
+                           str(lab.root)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert lines[-1].startswith("sphlab: error: the lab cannot listen on 127.0.0.1:" + port) and "Traceback" not in proc.stderr

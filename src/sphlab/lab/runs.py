@@ -266,7 +266,10 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
     from ..simulation import Simulation
     from ..simulation.errors import Diverged, Interrupted
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server stops its runs itself (Ctrl-C in a terminal reaches both)
+    # Ctrl-C in a terminal reaches the server and its runs alike: before the run begins it is
+    # ignored here (the server stops its runs itself); during the run the time loop's own handler
+    # stops it with a checkpoint, as the server would
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     numba.set_num_threads(min(RUN_THREADS, numba.config.NUMBA_NUM_THREADS))
 
     class Reporter:
