@@ -32,9 +32,10 @@ from ..cases.base import Case, LiveCurve
 from ..particles import FLUID
 
 FRAME_INTERVAL_S = 1.0 / 24.0
-"""The aim of a compiled call's length in the lab: a frame is taken between two calls (at most
-two per frame interval: calls cut short by a snapshot or probe time make no extra frame), so about
-24 frames per second."""
+"""Wall time between two frames (24 per second), on a fixed beat. A frame is taken between two
+compiled calls, so the calls last a third of it: with calls of a whole interval, cut short at the
+case's probe times (the dam break's every 2.5 ms of simulated time), frames came 47 ms apart
+(21 per second); with a third, 42 ms (the calls' boundaries cost about 1 ms each)."""
 
 CURVE_INTERVAL_S = 0.5
 """Wall time between two updates of the comparison curves (the plate's Fourier series costs a
@@ -280,14 +281,17 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
             self.names = list(self.fields)
             self.seq = 0
             self.start = time.perf_counter()
-            self.last_frame = self.last_curves = -1.0
+            self.next_frame = self.last_curves = -1.0  # when the next frame is due (perf_counter)
             self.last_field = -1
 
         def between_calls(self, sim) -> None:
             stepping.set()
             now = time.perf_counter()
-            if now - self.last_frame >= 0.5 * FRAME_INTERVAL_S or field_index.value != self.last_field:
+            if now >= self.next_frame or field_index.value != self.last_field:
                 self.publish(sim, now)
+                # frames on a fixed beat (a frame late by part of a call does not delay the next),
+                # never two within half an interval
+                self.next_frame = max(self.next_frame + FRAME_INTERVAL_S, now + 0.5 * FRAME_INTERVAL_S)
             while not go.wait(0.1):
                 if stop.is_set():
                     break
@@ -316,16 +320,15 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
                     frames.put_nowait(frame)
             except queue.Full:  # the page is behind: this frame is not drawn
                 pass
-            self.last_frame = now
 
     class LabSimulation(Simulation):
-        """A run that calls its reporter before each compiled call, with calls of a frame's length."""
+        """A run that calls its reporter before each compiled call, with calls of a third of a frame's interval."""
 
         def __init__(self, case: Case, reporter: Reporter):
             super().__init__(case, run_dir, progress=False, log=lambda line: None,
                              outputs=CaseOutputs(case, Path(run_dir)))
             self.reporter = reporter
-            self.clock.call_wall_s = FRAME_INTERVAL_S
+            self.clock.call_wall_s = FRAME_INTERVAL_S / 3
 
         def advance(self, t_stop: float) -> tuple[int, bool]:
             self.reporter.between_calls(self)

@@ -19,7 +19,7 @@ class StepClock:
     anchor_t: float = 0.0
     anchor_steps: int = 0
     steps_per_call: int = 16  # the first call includes loading (or compiling) the kernels
-    call_wall_s: float = CALL_WALL_S  # aim of a call's wall time (the lab's live view asks for shorter calls)
+    call_wall_s: float | None = None  # aim of a call's wall time (None: CALL_WALL_S; the lab asks for shorter calls)
 
     def advance(self, scheme, particles, t: float, t_stop: float) -> tuple[int, float, bool]:
         """One compiled call from ``t`` towards ``t_stop``; returns (steps taken, the new time,
@@ -64,4 +64,5 @@ class StepClock:
         if first:
             self.steps_per_call = 256
         elif steps > 0 and elapsed > 0:
-            self.steps_per_call = int(min(max(steps * self.call_wall_s / elapsed, 1), 1_000_000))
+            aim = self.call_wall_s if self.call_wall_s is not None else CALL_WALL_S
+            self.steps_per_call = int(min(max(steps * aim / elapsed, 1), 1_000_000))
