@@ -195,6 +195,8 @@ def test_closing_the_page_stops_its_run_and_sigint_stops_the_server(lab):
         page.type("time.t_end", "5.0")
         page.click("run-a")
         wait_for(lambda: page.model("status-A", "text") and "drawn" in page.model("status-A", "text"), 120, "the first frame")
+        runs = lab.children()
+        assert runs  # the run's process
     finally:
         driver.quit()
     (run_dir,) = [p for p in lab.root.iterdir() if p.is_dir()]
@@ -204,8 +206,18 @@ def test_closing_the_page_stops_its_run_and_sigint_stops_the_server(lab):
     assert list((run_dir / "checkpoints").glob("*.h5"))  # it can be resumed
     code = lab.interrupt()
     assert code in (0, 130)
-    out = subprocess.run(["pgrep", "-f", str(lab.root)], capture_output=True, text=True)
-    assert out.stdout.strip() == "", "a process of the lab is still running"
+
+    def running() -> list[int]:  # (multiprocessing's resource tracker ends within a second of the server)
+        alive = []
+        for pid in runs:
+            try:
+                if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+                    alive.append(pid)
+            except OSError:
+                pass
+        return alive
+
+    wait_for(lambda: not running(), 10, "the lab's processes to end")
 
 
 @pytest.mark.parametrize("name, settings", [
@@ -277,3 +289,18 @@ def test_a_port_in_use_is_one_line_and_exit_status_2(lab):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert lines[-1].startswith("sphlab: error: the lab cannot listen on 127.0.0.1:" + port) and "Traceback" not in proc.stderr
+
+
+def test_run_b_of_another_case_is_refused_with_a_message(tmp_path):
+    """The two runs share the comparison's axes: Run B of the tank beside a dam break is refused."""
+    (tmp_path / "lab").mkdir()
+    page = LabPage(LabRuns(tmp_path / "lab"), Document())
+    page.controls.inputs["time.t_end"].value = "0.2"
+    page.start("A")
+    try:
+        page.choose_case("tank")
+        page.start("B")
+        assert page.slots["B"].run is None and "must be one too" in page.message.text
+    finally:
+        page.stop()
+        page.slots["A"].run.join(60)

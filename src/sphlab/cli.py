@@ -219,6 +219,12 @@ def cmd_lab(args) -> int:
               file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"sphlab: error: --root {root} cannot be made ({exc.strerror or exc}); expected a folder for the "
+              f"lab's runs", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
         return serve(args.port, args.host, open_browser=not args.no_browser, root=root, max_runs=args.max_runs)
     except OSError as exc:  # the port is taken, the host is not this machine's
         print(f"sphlab: error: the lab cannot listen on {args.host}:{args.port} ({exc.strerror or exc}); "

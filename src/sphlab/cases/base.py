@@ -163,7 +163,7 @@ class CaseDefinition:
 
     def live_curves(self, sim) -> list[LiveCurve]:
         """The run's curves now, one per :meth:`live_plots` entry (called between compiled calls,
-        on the run's thread)."""
+        in the run's process)."""
         return []
 
     def stop_reason(self, sim) -> str | None:

@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -64,18 +65,32 @@ return find(document);
 
 
 class Lab:
-    """A `sphlab lab` server process on a free port."""
+    """A `sphlab lab` server process on a free port (its log in a temporary file, so that it never
+    waits for a full pipe)."""
 
     def __init__(self, root: Path, env: dict | None = None):
         self.root = Path(root)
+        self.log = tempfile.TemporaryFile(mode="w+")
         self.proc = subprocess.Popen([sys.executable, "-m", "sphlab.cli", "lab", "--port", "0", "--no-browser",
-                                      "--root", str(root)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                      "--root", str(root)], stdout=subprocess.PIPE, stderr=self.log, text=True,
                                      env=env)
         line = self.proc.stdout.readline()
         if not line.startswith("sphlab lab: http://127.0.0.1:"):
             self.kill()
-            raise RuntimeError(f"sphlab lab did not start: {line}{self.proc.stderr.read()}")
+            self.log.seek(0)
+            raise RuntimeError(f"sphlab lab did not start: {line}{self.log.read()}")
         self.url = line.split()[-1]
+
+    def children(self) -> list[int]:
+        """The server's child processes now (its runs)."""
+        found = []
+        for entry in Path("/proc").iterdir():
+            try:
+                if entry.name.isdigit() and int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == self.proc.pid:
+                    found.append(int(entry.name))
+            except (OSError, ValueError, IndexError):
+                pass
+        return found
 
     def interrupt(self) -> int:
         self.proc.send_signal(signal.SIGINT)

@@ -4,7 +4,7 @@ comparisons with their reference (both runs on the same axes), and when a run en
 against their limits and a link to its report.
 
 The page polls its runs (:data:`POLL_MS`) and draws the newest frame of each; a run hands frames
-from its own thread (:mod:`.runs`). Closing the tab ends the session, which stops its runs (each
+from its own process (:mod:`.runs`). Closing the tab ends the session, which stops its runs (each
 with its checkpoint)."""
 
 from __future__ import annotations
@@ -157,6 +157,8 @@ class Slot:
     drawn: int = 0  # particles in the picture shown
     frames_sent: int = 0  # frames sent to the browser
     mapper: LinearColorMapper | None = None  # of the colour bar
+    bar: ColorBar | None = None
+    shown_field: str = ""  # the field the view shows
     palette: np.ndarray = field(default_factory=lambda: packed_palette(Viridis256))
     status: Div | None = None
     results: Div | None = None
@@ -252,16 +254,20 @@ class LabPage:
         case = self.read_case()
         if case is None:
             return
+        other = self.slots["B" if name == "A" else "A"]
+        if other.run is not None and other.run.case.name != case.name:
+            self.message.text = (f"run {other.name} is a {html.escape(other.run.case.name)} run: the two runs share "
+                                 f"the comparison's axes, so run {name} must be one too (Reset clears both)")
+            return
         try:
             run = self.runs.start(case, self.field_select.value)
         except RunLimit as exc:
             self.message.text = html.escape(str(exc))
             return
         self.message.text = ""
-        other = self.slots["B" if name == "A" else "A"]
-        if name == "A" or not self.comparisons.children or other.run is None:
-            self.build_comparisons(case)
-        self.attach(slot, run)
+        slot.run = None
+        self.build_comparisons(case)  # fresh plots: the other run's curves drawn again on them
+        self.attach(slot, run)  # (and this run's)
 
     def pause(self) -> None:
         for slot in self.slots.values():
@@ -324,8 +330,10 @@ class LabPage:
                      x_range=Range1d(0, 1), y_range=Range1d(0, 1), frame_height=1)
         bar.axis.visible = False
         bar.grid.visible = False
-        bar.add_layout(ColorBar(color_mapper=slot.mapper, title=label, orientation="horizontal", height=10,
-                                width=width - 120, title_standoff=4, padding=4), "below")
+        slot.bar = ColorBar(color_mapper=slot.mapper, title=label, orientation="horizontal", height=10,
+                            width=width - 120, title_standoff=4, padding=4)
+        slot.shown_field = run.field
+        bar.add_layout(slot.bar, "below")
         span_text = f"{span[0]:.3g} m x {span[1]:.3g} m"
         window_key = f"{slot.name}:{run.name}"
         fps = Div(text=f"view {slot.name}: waiting for frames", name=f"fps-{slot.name}", styles={"color": "#555"},
@@ -359,7 +367,7 @@ class LabPage:
         self.comparison_plots = figures
         self.comparisons.children = [fig for _, fig in figures]
         for slot in self.slots.values():
-            slot.curves = []
+            slot.curves, slot.curves_drawn = [], None
             if slot.run is not None:
                 self.attach_curves(slot)
 
@@ -387,6 +395,8 @@ class LabPage:
             frame = run.latest()
             if frame is not None and frame.seq != slot.last_seq:
                 slot.last_seq = frame.seq
+                if frame.field != slot.shown_field:  # "colour by" changed: its palette, its scale, its label
+                    self.show_field(slot, frame.field)
                 scale = colour_limits(frame.value, slot.scale)
                 if scale is not None:
                     slot.scale = scale
@@ -394,12 +404,12 @@ class LabPage:
                 slot.particles.data = dict(image=[slot.picture.draw(frame.x, frame.value, slot.scale, slot.palette)])
                 slot.drawn = len(frame.value)
                 slot.frames_sent += 1
-                if frame.curves is not None and frame.curves is not slot.curves_drawn:
-                    slot.curves_drawn = frame.curves
-                    for (run_source, ref_source), curve in zip(slot.curves, frame.curves):
-                        run_source.data = dict(x=np.asarray(curve.x), y=np.asarray(curve.y))
-                        if curve.y_ref is not None:
-                            ref_source.data = dict(x=np.asarray(curve.x_ref), y=np.asarray(curve.y_ref))
+            if frame is not None and frame.curves is not None and frame.curves is not slot.curves_drawn:
+                slot.curves_drawn = frame.curves
+                for (run_source, ref_source), curve in zip(slot.curves, frame.curves):
+                    run_source.data = dict(x=np.asarray(curve.x), y=np.asarray(curve.y))
+                    if curve.y_ref is not None:
+                        ref_source.data = dict(x=np.asarray(curve.x_ref), y=np.asarray(curve.y_ref))
             now = time.perf_counter()
             if now - slot.last_status < STATUS_INTERVAL_S and not outcome:
                 continue
@@ -418,6 +428,13 @@ class LabPage:
                     f"frames sent to the page</p>")
                 if run.bad_input:  # refused at set-up (e.g. a time step beyond the stable one)
                     self.show_case_error(run.message)
+
+    @staticmethod
+    def show_field(slot: Slot, name: str) -> None:
+        palette = PALETTES.get(name, Viridis256)
+        slot.shown_field, slot.palette, slot.scale = name, packed_palette(palette), None
+        slot.mapper.palette = palette
+        slot.bar.title = slot.run.fields[name][0]
 
     @staticmethod
     def results_html(run: LabRun) -> str:

@@ -47,11 +47,6 @@ MAX_POINTS = 20_000
 MAX_RUNS = 4
 """Runs the lab holds at once by default (``sphlab lab --max-runs``)."""
 
-RUN_THREADS = 1
-"""Numba threads of a lab run. On two cores the browser drawing the frames takes most of one;
-a run on two threads then waits for the one that lost its core at every parallel loop."""
-
-
 def fields_of(case: Case) -> dict[str, tuple[str, Callable]]:
     """The fields a run of ``case`` can be coloured by: name -> (label with unit, f(sim) -> one
     value per particle)."""
@@ -125,7 +120,12 @@ class LabRuns:
                                f"(sphlab lab --max-runs); stop one first")
             run = LabRun(self, case, self.new_run_dir(case.name), field)
             self.active.append(run)
-        run.start()
+        try:
+            run.start()
+        except BaseException:
+            with self._lock:
+                self.active.remove(run)
+            raise
         return run
 
     def stop_all(self, timeout: float = 30.0) -> None:
@@ -206,7 +206,8 @@ class LabRun:
 
     def join(self, timeout: float | None = None) -> None:
         """Wait for the run's end (its outcome is then known)."""
-        self._reader.join(timeout)
+        if self._reader.is_alive():
+            self._reader.join(timeout)
 
     def set_field(self, field: str) -> None:
         if field in self.fields:
@@ -256,9 +257,8 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
     """The body of a lab run's process: the case rebuilt from its resolved values, run to its end
     (or until stopped), each frame put on ``frames`` (dropped when the page is behind), and last
     how it ended."""
+    import os
     import signal
-
-    import numba
 
     from ..cases import load_case
     from ..config import CaseError
@@ -271,7 +271,7 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
     # ignored here (the server stops its runs itself); during the run the time loop's own handler
     # stops it with a checkpoint, as the server would
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    numba.set_num_threads(min(RUN_THREADS, numba.config.NUMBA_NUM_THREADS))
+    server = os.getppid()
 
     class Reporter:
         """Between two compiled calls: a frame when one is due, the wait while paused, the stop."""
@@ -286,6 +286,9 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
 
         def between_calls(self, sim) -> None:
             stepping.set()
+            if os.getppid() != server:  # the server is gone (killed): stop, with a checkpoint
+                stop.set()
+                go.set()
             now = time.perf_counter()
             if now >= self.next_frame or field_index.value != self.last_field:
                 self.publish(sim, now)
@@ -315,31 +318,20 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
                           name, curves, now - self.start)
             try:
                 if final:
-                    frames.put(frame, timeout=30)
+                    frames.put(frame, timeout=10)
                 else:
                     frames.put_nowait(frame)
             except queue.Full:  # the page is behind: this frame is not drawn
                 pass
-
-    class LabSimulation(Simulation):
-        """A run that calls its reporter before each compiled call, with calls of a third of a frame's interval."""
-
-        def __init__(self, case: Case, reporter: Reporter):
-            super().__init__(case, run_dir, progress=False, log=lambda line: None,
-                             outputs=CaseOutputs(case, Path(run_dir)))
-            self.reporter = reporter
-            self.clock.call_wall_s = FRAME_INTERVAL_S / 3
-
-        def advance(self, t_stop: float) -> tuple[int, bool]:
-            self.reporter.between_calls(self)
-            return super().advance(t_stop)
 
     ended = Ended("failed", "")
     sim = None
     try:
         case = load_case(case_name, params)
         reporter = Reporter(case)
-        sim = LabSimulation(case, reporter)
+        sim = Simulation(case, run_dir, progress=False, log=lambda line: None, outputs=CaseOutputs(case, Path(run_dir)))
+        sim.before_call = reporter.between_calls  # frames, pause and stop between compiled calls
+        sim.clock.call_wall_s = FRAME_INTERVAL_S / 3  # calls of a third of a frame's interval
         result = sim.run()
         ended = Ended("finished", f"finished at t = {sim.t:.4g} s after {sim.steps} steps", result.summary,
                       check_summary(case.params, result.summary))
@@ -351,12 +343,16 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
         ended = Ended("failed", str(exc), bad_input=not stepping.is_set())
     except Exception as exc:  # shown in the page (one line); the server goes on
         text = str(exc).splitlines()[0] if str(exc) else ""
-        ended = Ended("failed", text if isinstance(exc, OSError) and text else f"{type(exc).__name__}: {text}",
-                      sim.summary if sim else {})
+        if isinstance(exc, OSError):  # its strerror, not its file name (a path outside the run folder)
+            text = exc.strerror or ""
+        ended = Ended("failed", f"{type(exc).__name__}: {text}", sim.summary if sim else {})
     finally:
         if sim is not None and stepping.is_set():
             try:
-                sim.reporter.publish(sim, time.perf_counter(), final=True)
-            except Exception:  # the state is unusable: no last frame
+                reporter.publish(sim, time.perf_counter(), final=True)
+            except Exception:  # the state is unusable, or nobody reads the frames any more
                 pass
-        frames.put(ended, timeout=60)
+        try:
+            frames.put(ended, timeout=10)
+        except queue.Full:  # the server is gone: nobody waits for the result
+            frames.cancel_join_thread()
