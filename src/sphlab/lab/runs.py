@@ -290,6 +290,9 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
                 stop.set()
                 go.set()
             now = time.perf_counter()
+            if sim.t >= sim.case.t_end or sim.scheme.finished:  # the end: the final state, before the outputs
+                self.publish(sim, now, final=True)
+                return
             if now >= self.next_frame or field_index.value != self.last_field:
                 self.publish(sim, now)
                 # frames on a fixed beat (a frame late by part of a call does not delay the next),
@@ -332,6 +335,7 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
         sim = Simulation(case, run_dir, progress=False, log=lambda line: None, outputs=CaseOutputs(case, Path(run_dir)))
         sim.before_call = reporter.between_calls  # frames, pause and stop between compiled calls
         sim.clock.call_wall_s = FRAME_INTERVAL_S / 3  # calls of a third of a frame's interval
+        sim.clock.after_first_call = 16  # (256 steps would leave the page without a frame for a third of a second)
         result = sim.run()
         ended = Ended("finished", f"finished at t = {sim.t:.4g} s after {sim.steps} steps", result.summary,
                       check_summary(case.params, result.summary))

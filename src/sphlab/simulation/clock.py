@@ -19,6 +19,7 @@ class StepClock:
     anchor_t: float = 0.0
     anchor_steps: int = 0
     steps_per_call: int = 16  # the first call includes loading (or compiling) the kernels
+    after_first_call: int = 256  # steps of the second call (the first one's time includes loading the kernels)
     call_wall_s: float | None = None  # aim of a call's wall time (None: CALL_WALL_S; the lab asks for shorter calls)
 
     def advance(self, scheme, particles, t: float, t_stop: float) -> tuple[int, float, bool]:
@@ -59,10 +60,11 @@ class StepClock:
 
     def size_calls(self, steps: int, elapsed: float, first: bool) -> None:
         """Aim at ``call_wall_s`` (:data:`CALL_WALL_S`) of work per call, so that the bar moves and
-        a signal is handled promptly (the first call, which loads the kernels, sets 256 steps).
+        a signal is handled promptly (the first call, which loads the kernels, sets ``after_first_call``
+steps, 256).
         The steps themselves never depend on the calls' size (:mod:`.loop`)."""
         if first:
-            self.steps_per_call = 256
+            self.steps_per_call = self.after_first_call
         elif steps > 0 and elapsed > 0:
             aim = self.call_wall_s if self.call_wall_s is not None else CALL_WALL_S
             self.steps_per_call = int(min(max(steps * aim / elapsed, 1), 1_000_000))

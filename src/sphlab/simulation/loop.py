@@ -126,7 +126,7 @@ class Simulation:
         self.next_checkpoint = self.checkpoint_schedule.first()
         self.wall_start = self.stepping_start = time.perf_counter()
         self.summary: dict[str, Any] = {}
-        self.before_call: Callable[["Simulation"], None] | None = None  # called before each compiled call (the lab's frames)
+        self.before_call: Callable[["Simulation"], None] | None = None  # before each compiled call and at the end (the lab's frames)
 
     def warn(self, message: str) -> None:
         self.warnings.append(message)
@@ -195,7 +195,7 @@ class Simulation:
         copies = StateCopies()  # the state before the calls, for the divergence report
         first = True
         while True:
-            if self.before_call is not None and not (self.t >= self.case.t_end or self.scheme.finished):
+            if self.before_call is not None:  # (also once at the end, before the outputs)
                 self.before_call(self)
             if self._signals.pending is not None:
                 self._interrupt()
