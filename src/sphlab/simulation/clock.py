@@ -60,9 +60,9 @@ class StepClock:
 
     def size_calls(self, steps: int, elapsed: float, first: bool) -> None:
         """Aim at ``call_wall_s`` (:data:`CALL_WALL_S`) of work per call, so that the bar moves and
-        a signal is handled promptly (the first call, which loads the kernels, sets ``after_first_call``
-steps, 256).
-        The steps themselves never depend on the calls' size (:mod:`.loop`)."""
+        a signal is handled promptly (the first call, which loads the kernels, sets
+        ``after_first_call`` steps, 256). The steps themselves never depend on the calls' size
+        (:mod:`.loop`)."""
         if first:
             self.steps_per_call = self.after_first_call
         elif steps > 0 and elapsed > 0:
