@@ -283,6 +283,7 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
             self.start = time.perf_counter()
             self.next_frame = self.last_curves = -1.0  # when the next frame is due (perf_counter)
             self.last_field = -1
+            self.final_sent = False  # the final state's frame is sent (at the end of the loop)
 
         def between_calls(self, sim) -> None:
             stepping.set()
@@ -292,6 +293,7 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
             now = time.perf_counter()
             if sim.t >= sim.case.t_end or sim.scheme.finished:  # the end: the final state, before the outputs
                 self.publish(sim, now, final=True)
+                self.final_sent = True
                 return
             if now >= self.next_frame or field_index.value != self.last_field:
                 self.publish(sim, now)
@@ -351,7 +353,7 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
             text = exc.strerror or ""
         ended = Ended("failed", f"{type(exc).__name__}: {text}", sim.summary if sim else {})
     finally:
-        if sim is not None and stepping.is_set():
+        if sim is not None and stepping.is_set() and not reporter.final_sent:  # stopped, diverged: the last state
             try:
                 reporter.publish(sim, time.perf_counter(), final=True)
             except Exception:  # the state is unusable, or nobody reads the frames any more
