@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bokeh.document import Document
+from bokeh.palettes import Plasma256
 
 import sphlab
 from sphlab.cases import load_case
@@ -131,74 +132,74 @@ def test_controls_are_the_schema(tmp_path):
 
 # the page in headless Chromium ------------------------------------------------------------------
 @pytest.fixture
+def page(lab):
+    """The lab's page open in headless Chromium (its driver quit at the end, if the test did not)."""
+    driver = headless_chromium(1500, 1100)
+    try:
+        yield Page(driver, lab.url)
+    finally:
+        try:
+            driver.quit()
+        except Exception:  # already quit by the test (closing the tab)
+            pass
+
+
+@pytest.fixture
 def lab(tmp_path):
     server = Lab(tmp_path / "lab")
     yield server
     server.kill()
 
 
-def test_the_dam_break_runs_live_in_the_browser(lab, tmp_path):
+def test_the_dam_break_runs_live_in_the_browser(lab, page, tmp_path):
     """Pick the dam break, set time.t_end = 0.05, press Run A: frames arrive (the drawn view
     changes), the surge-front curve grows over Martin & Moyce's points, the metrics appear with
     their limits when it ends, and the run folder is an ordinary one with its summary."""
-    driver = headless_chromium(1500, 1100)
-    try:
-        page = Page(driver, lab.url)
-        assert driver.title == "sphlab lab"
-        page.element("sphlab-control", "select")  # the controls are drawn
-        page.type("time.t_end", "0.05")
-        page.click("run-a")
-        wait_for(lambda: page.model("status-A", "text") and "drawn" in page.model("status-A", "text"), 120,
-                 "the first frame")
-        first_view, first_curve = page.canvas_hash("view-A"), page.model("curve-A-0", "data.x.length")
-        shot = tmp_path / "lab-running.png"
-        driver.save_screenshot(str(shot))  # the running dam break
-        wait_for(lambda: page.model("results-A", "text"), 120, "the end of the run")
-        results = page.model("results-A", "text")
-        assert "finished" in results and "front_rmse_vs_martin_moyce_T2.5" in results and "pass" in results
-        assert page.canvas_hash("view-A") != first_view, "the drawn view did not change"
-        assert page.model("curve-A-0", "data.x.length") > max(first_curve, 1), "the surge-front curve did not grow"
-        assert driver.execute_script("return Object.values(window.sphlab_frames)[0].count") >= 3  # frames arrived
-        fluid = load_case("dambreak", {"time.t_end": 0.05}).particles.counts()["fluid"]
-        assert f"{fluid} particles drawn" in page.model("status-A", "text")  # every fluid particle
-        assert shot.stat().st_size > 10_000
-        assert "report.html" in results and str(lab.root) not in results  # a link, never a path
-        (run_dir,) = [p for p in lab.root.iterdir() if p.is_dir()]
-        summary = read_summary(run_dir)
-        assert summary["status"] == "ok" and summary["t_end"] == pytest.approx(0.05)
-        report = driver.execute_script("return location.origin") + "/runs/" + run_dir.name + "/report.html"
-        driver.get(report)
-        assert "dambreak" in driver.title
-    finally:
-        driver.quit()
+    driver = page.driver
+    assert driver.title == "sphlab lab"
+    page.element("sphlab-control", "select")  # the controls are drawn
+    page.type("time.t_end", "0.05")
+    page.click("run-a")
+    wait_for(lambda: page.model("status-A", "text") and "drawn" in page.model("status-A", "text"), 120,
+             "the first frame")
+    first_view, first_curve = page.canvas_hash("view-A"), page.model("curve-A-0", "data.x.length")
+    shot = tmp_path / "lab-running.png"
+    driver.save_screenshot(str(shot))  # the running dam break
+    wait_for(lambda: page.model("results-A", "text"), 120, "the end of the run")
+    results = page.model("results-A", "text")
+    assert "finished" in results and "front_rmse_vs_martin_moyce_T2.5" in results and "pass" in results
+    assert page.canvas_hash("view-A") != first_view, "the drawn view did not change"
+    assert page.model("curve-A-0", "data.x.length") > max(first_curve, 1), "the surge-front curve did not grow"
+    assert driver.execute_script("return Object.values(window.sphlab_frames)[0].count") >= 3  # frames arrived
+    fluid = load_case("dambreak", {"time.t_end": 0.05}).particles.counts()["fluid"]
+    assert f"{fluid} particles drawn" in page.model("status-A", "text")  # every fluid particle
+    assert shot.stat().st_size > 10_000
+    assert "report.html" in results and str(lab.root) not in results  # a link, never a path
+    (run_dir,) = [p for p in lab.root.iterdir() if p.is_dir()]
+    summary = read_summary(run_dir)
+    assert summary["status"] == "ok" and summary["t_end"] == pytest.approx(0.05)
+    report = driver.execute_script("return location.origin") + "/runs/" + run_dir.name + "/report.html"
+    driver.get(report)
+    assert "dambreak" in driver.title
     assert lab.interrupt() in (0, 130)
 
 
-def test_a_bad_value_shows_its_message_in_the_page_and_starts_nothing(lab):
-    driver = headless_chromium(1500, 1100)
-    try:
-        page = Page(driver, lab.url)
-        page.type("geometry.dx", "-1")
-        page.click("run-a")
-        message = wait_for(lambda: page.model("error:geometry.dx", "text"), 10, "the message beside geometry.dx")
-        assert message == cli_error("geometry.dx=-1")
-        time.sleep(0.5)
-        assert page.model("status-A", "text") is None and not any(lab.root.iterdir())
-    finally:
-        driver.quit()
+def test_a_bad_value_shows_its_message_in_the_page_and_starts_nothing(lab, page):
+    page.type("geometry.dx", "-1")
+    page.click("run-a")
+    message = wait_for(lambda: page.model("error:geometry.dx", "text"), 10, "the message beside geometry.dx")
+    assert message == cli_error("geometry.dx=-1")
+    time.sleep(0.5)
+    assert page.model("status-A", "text") is None and not any(lab.root.iterdir())
 
 
-def test_closing_the_page_stops_its_run_and_sigint_stops_the_server(lab):
-    driver = headless_chromium(1500, 1100)
-    try:
-        page = Page(driver, lab.url)
-        page.type("time.t_end", "5.0")
-        page.click("run-a")
-        wait_for(lambda: page.model("status-A", "text") and "drawn" in page.model("status-A", "text"), 120, "the first frame")
-        runs = lab.children()
-        assert runs  # the run's process
-    finally:
-        driver.quit()
+def test_closing_the_page_stops_its_run_and_sigint_stops_the_server(lab, page):
+    page.type("time.t_end", "5.0")
+    page.click("run-a")
+    wait_for(lambda: page.model("status-A", "text") and "drawn" in page.model("status-A", "text"), 120, "the first frame")
+    runs = lab.children()
+    assert runs  # the run's process
+    page.driver.quit()  # the tab closes
     (run_dir,) = [p for p in lab.root.iterdir() if p.is_dir()]
     summary = wait_for(lambda: (run_dir / "summary.json").is_file() and read_summary(run_dir), 30,
                        "the run to stop after the tab closed")
@@ -304,3 +305,24 @@ def test_run_b_of_another_case_is_refused_with_a_message(tmp_path):
     finally:
         page.stop()
         page.slots["A"].run.join(60)
+
+
+def test_colour_by_during_a_run_and_reset(tmp_path):
+    """"colour by" changed while a run goes on: the next frames carry the new field, and the view's
+    palette and colour-bar label follow it; Reset stops the run (with its checkpoint) and clears
+    the views and the comparisons."""
+    (tmp_path / "lab").mkdir()
+    page = LabPage(LabRuns(tmp_path / "lab"), Document())
+    page.controls.inputs["time.t_end"].value = "0.3"
+    page.start("A")
+    slot = page.slots["A"]
+    run = slot.run
+    wait_for(lambda: run.latest() is not None and run.latest().steps > 0, 120, "the first steps")
+    page.field_select.value = "speed"
+    wait_for(lambda: run.latest().field == "speed", 30, "a frame of the speed")
+    page.update()
+    assert slot.bar.title == "|v| (m/s)" and slot.mapper.palette[0] == Plasma256[0]
+    page.reset()
+    run.join(60)
+    assert run.outcome == "stopped" and read_summary(run.run_dir)["status"] == "interrupted"
+    assert slot.run is None and page.comparisons.children == [] and page.slots["A"].holder.children == []

@@ -206,12 +206,6 @@ def _port(text: str) -> int:
 
 
 def cmd_lab(args) -> int:
-    try:
-        import bokeh  # noqa: F401
-    except ImportError:
-        print('sphlab: error: sphlab lab needs Bokeh; install it with: python -m pip install "bokeh>=3.4"',
-              file=sys.stderr)
-        return EXIT_BAD_INPUT
     from .lab import serve
     root = Path(args.root)
     if root.exists() and not root.is_dir():

@@ -27,10 +27,10 @@ class OutputError(OSError):
     """The output folder cannot be used (one-line message)."""
 
 
-def default_run_dir(case_name: str) -> Path:
-    """``runs/<case>-<timestamp>`` (with a number added if that exists)."""
+def default_run_dir(case_name: str, root: str | Path = "runs", tag: str = "") -> Path:
+    """``<root>/<case>-<timestamp><tag>`` (with a number added if that exists)."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{case_name}-{stamp}"
+    base = Path(root) / f"{case_name}-{stamp}{tag}"
     out, k = base, 1
     while out.exists():
         k += 1

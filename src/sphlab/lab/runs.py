@@ -22,13 +22,13 @@ import queue
 import threading
 import time
 from dataclasses import dataclass, field
-from datetime import datetime
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from ..cases.base import Case, LiveCurve
+from ..io.run_folder import default_run_dir
 from ..particles import FLUID
 
 FRAME_INTERVAL_S = 1.0 / 24.0
@@ -100,16 +100,11 @@ class LabRuns:
         self.context = multiprocessing.get_context("spawn")  # the server has threads: no fork
 
     def new_run_dir(self, case_name: str) -> Path:
-        """A fresh folder name under the root: ``<case>-<date>-<time>-<n>``."""
+        """A fresh folder name under the root: ``<case>-<date>-<time>-<n>`` (n counts this lab's
+        runs: two started in the same second, before either has made its folder, differ)."""
         with self._lock:
             self._count += 1
-            n = self._count
-            stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-            path = self.root / f"{case_name}-{stamp}-{n}"
-            while path.exists():
-                n += 1000
-                path = self.root / f"{case_name}-{stamp}-{n}"
-            return path
+            return default_run_dir(case_name, self.root, tag=f"-{self._count}")
 
     def start(self, case: Case, field: str) -> "LabRun":
         """Start a run of ``case`` coloured by ``field``; RunLimit when ``max_runs`` are running."""
