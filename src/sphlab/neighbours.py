@@ -44,10 +44,12 @@ class CellGrid:
     cell_of: np.ndarray  # cell index of each particle
 
     @classmethod
-    def for_box(cls, lower, upper, radius: float, n: int, method: str = "grid", bins: bool = True) -> "CellGrid":
+    def for_box(cls, lower, upper, radius: float, n: int, method: str = "grid", bins: bool = True,
+                spare_cells: int = 1024) -> "CellGrid":
         """Grid over the box [lower, upper] for support ``radius`` and ``n`` particles.
         ``bins`` False: the geometry only (origin, cell size, counts), no bin arrays (for a
-        scheme that sorts the particles into cells itself)."""
+        scheme that sorts the particles into cells itself). The cells are 1/REACH of the support
+        wide unless that makes more than ``spare_cells`` + 16 per particle (then wider)."""
         if method not in SEARCH_METHODS:
             raise ValueError(f"unknown neighbour search {method!r}; accepted: {', '.join(SEARCH_METHODS)}")
         if not radius > 0.0:
@@ -63,7 +65,7 @@ class CellGrid:
             # at most ~_MAX_CELLS_PER_PARTICLE cells per particle: a few far-apart particles would
             # otherwise ask for an enormous grid of empty cells; wider cells stay correct (they
             # only hold more candidates)
-            side = math.sqrt(_MAX_CELLS_PER_PARTICLE * n + 1024)
+            side = math.sqrt(_MAX_CELLS_PER_PARTICLE * n + spare_cells)
             cell_size = max(cell_size, span / (side - 1.0))
             ncx = max(1, int(np.ceil((upper[0] - lower[0]) / cell_size)) + 1)
             ncy = max(1, int(np.ceil((upper[1] - lower[1]) / cell_size)) + 1)
@@ -82,12 +84,17 @@ class CellGrid:
 
 
 @jit(inline=True)
-def cell_index(x0, x1, origin, cell_size, nx, ny):
-    """Row-major cell number of the point (x0, x1), clamped into the real cells."""
+def cell_coords(x0, x1, origin, cell_size, nx, ny):
+    """Column and row (i, j) of the cell of the point (x0, x1), clamped into the real cells."""
     i = int(np.floor((x0 - origin[0]) / cell_size)) + REACH
     j = int(np.floor((x1 - origin[1]) / cell_size)) + REACH
-    i = min(max(i, REACH), nx - 1 - REACH)
-    j = min(max(j, REACH), ny - 1 - REACH)
+    return min(max(i, REACH), nx - 1 - REACH), min(max(j, REACH), ny - 1 - REACH)
+
+
+@jit(inline=True)
+def cell_index(x0, x1, origin, cell_size, nx, ny):
+    """Row-major cell number of the point (x0, x1), clamped into the real cells."""
+    i, j = cell_coords(x0, x1, origin, cell_size, nx, ny)
     return j * nx + i
 
 

@@ -36,7 +36,7 @@ from .._jit import ThreadChooser, call_with_literals, jit, prange, threads_for
 from ..boundaries import WALL_ADAMI, WALL_MODELS, adami_wall_pressure, lennard_jones_ab, reflect_off_planes
 from ..integrators import INTEGRATORS, drift_kick, stable_step, symplectic_corrector  # noqa: F401
 from ..kernels import Kernel, kernel_dwdr, kernel_w
-from ..neighbours import REACH, CellGrid, block_row, cell_index
+from ..neighbours import REACH, CellGrid, block_row, cell_coords
 from ..particles import FLUID, VIRTUAL, WALL, Particles
 from ..physics.continuity import continuity_ab, density_diffusion_ab
 from ..physics.correction import cspm_moment_ab, invert_2x2
@@ -184,9 +184,9 @@ class Work(NamedTuple):
     """Work arrays of one evaluation, in cell order (``cell_of`` in the order before the sort)."""
 
     cell_of: np.ndarray  # cell of each particle, before the sort
-    cell_start: np.ndarray  # (ncell + 1,) start of each cell's run
-    fluid_start: np.ndarray  # (ncell + 1,) running count of fluid particles per cell
-    fill: np.ndarray  # (ncell,) counting-sort cursor
+    cell_start: np.ndarray  # (ncell + 2,) start of each cell's run (the cells of the fluid's window)
+    fluid_start: np.ndarray  # (ncell + 2,) running count of fluid particles per cell
+    fill: np.ndarray  # (ncell + 1,) counting-sort cursor
     perm: np.ndarray  # sorted position -> position before the sort
     fluid_list: np.ndarray  # positions of the fluid particles
     wall_list: np.ndarray  # positions of the dummy particles with fluid in their block (Adami)
@@ -240,14 +240,16 @@ class Span(NamedTuple):
     rates_ready: bool
 
 
+SPARE_CELLS = 2**20  # cells of the fluid's grid beyond 16 per particle (CellGrid.for_box)
 NEAR_WIDTH = 256  # candidates per block the neighbour lists hold without a wider buffer (~40 usual)
 
 
 def work_arrays(n: int, ncell: int) -> Work:
-    """The work arrays; the per-cell ones in 4 bytes (a grid can have up to ~16 cells per particle)."""
+    """The work arrays; the per-cell ones in 4 bytes (a grid can have up to ~16 cells per particle),
+    with room for the window's cells and its last cell (:func:`sort_by_cell`)."""
     per_cell = np.int32 if n < 2**31 - 1 else np.int64
-    return Work(np.zeros(n, np.int64), np.zeros(ncell + 1, per_cell), np.zeros(ncell + 1, per_cell),
-                np.zeros(ncell, per_cell), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
+    return Work(np.zeros(n, np.int64), np.zeros(ncell + 2, per_cell), np.zeros(ncell + 2, per_cell),
+                np.zeros(ncell + 1, per_cell), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
                 np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n), np.zeros((n, 4)),
                 np.arange(n, dtype=np.int64), np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH), np.int64),
                 np.zeros(1, np.int64))
@@ -256,23 +258,53 @@ def work_arrays(n: int, ncell: int) -> Work:
 @jit()
 def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell_start, fluid_start, fill,
                  perm, fluid_list, wall_list, most_in_cell):
-    """Counting sort of the particles into cells, in the stable (cell, index) order whatever the
-    order they come in: ``perm[k]`` is the particle that goes to position k. Also lists the fluid
-    particles and the dummy particles that have fluid in their block of cells (the others see no
-    fluid: their Adami pressure is zero, and they are skipped). Returns the two list lengths."""
+    """Counting sort of the particles into the cells of the fluid's window, in the stable
+    (cell, index) order whatever the order they come in: ``perm[k]`` is the particle that goes to
+    position k. Also lists the fluid particles and the dummy particles that have fluid in their
+    block of cells (the others see no fluid: their Adami pressure is zero, and they are skipped).
+    Returns the two list lengths and the window's width in cells.
+
+    The window is the part of the grid (``nx`` by ``ny`` cells) that the fluid's cells span, with
+    2 REACH cells more on each side (clamped to the grid): every neighbour of a fluid particle,
+    and every fluid neighbour of a wall particle, lies in it, and so does every block walked, so
+    that the particles beyond it (walls far from the water) are put in one last cell, never
+    walked, and the sort touches the window's cells only, not the whole grid's. Within the window
+    the order is the grid's row-major (row, column, index) order, whatever the window's size."""
     n = x.shape[0]
-    ncell = nx * ny
-    cell_start[:] = 0
-    fluid_start[:] = 0
+    i0 = nx
+    i1 = -1
+    j0 = ny
+    j1 = -1
     for a in range(n):
-        c = cell_index(x[a, 0], x[a, 1], origin, cell_size, nx, ny)
+        if kind[a] == FLUID:
+            i, j = cell_coords(x[a, 0], x[a, 1], origin, cell_size, nx, ny)
+            i0 = min(i0, i)
+            i1 = max(i1, i)
+            j0 = min(j0, j)
+            j1 = max(j1, j)
+    if i1 < 0:  # no fluid: the whole grid
+        i0, i1, j0, j1 = 0, nx - 1, 0, ny - 1
+    else:
+        i0 = max(i0 - 2 * REACH, 0)
+        i1 = min(i1 + 2 * REACH, nx - 1)
+        j0 = max(j0 - 2 * REACH, 0)
+        j1 = min(j1 + 2 * REACH, ny - 1)
+    wnx = i1 - i0 + 1
+    wny = j1 - j0 + 1
+    beyond = wnx * wny  # the last cell: the particles beyond the window
+    cell_start[:beyond + 2] = 0
+    fluid_start[:beyond + 2] = 0
+    for a in range(n):
+        i, j = cell_coords(x[a, 0], x[a, 1], origin, cell_size, nx, ny)
+        c = (j - j0) * wnx + (i - i0) if i0 <= i <= i1 and j0 <= j <= j1 else beyond
         cell_of[a] = c
         cell_start[c + 1] += 1
         if kind[a] == FLUID:
             fluid_start[c + 1] += 1
     most = 0
-    for c in range(ncell):
-        most = max(most, cell_start[c + 1])
+    for c in range(beyond + 1):
+        if c < beyond:  # (the last cell is never walked)
+            most = max(most, cell_start[c + 1])
         cell_start[c + 1] += cell_start[c]
         fluid_start[c + 1] += fluid_start[c]
         fill[c] = cell_start[c]
@@ -299,13 +331,15 @@ def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell
             n_fluid += 1
         elif kind[a] == VIRTUAL and adami:
             c = cell_of[a]
+            if c == beyond or not (REACH <= c % wnx < wnx - REACH and REACH <= c // wnx < wny - REACH):
+                continue  # no fluid within REACH cells (the fluid lies 2 REACH cells inside the window)
             for dj in range(-REACH, REACH + 1):
-                lo, hi = block_row(fluid_start, c, nx, dj)
+                lo, hi = block_row(fluid_start, c, wnx, dj)
                 if hi > lo:
                     wall_list[n_wall] = k
                     n_wall += 1
                     break
-    return n_fluid, n_wall
+    return n_fluid, n_wall, wnx
 
 
 @jit(parallel=True)
@@ -569,7 +603,7 @@ def sort_into(src, dst, w, grid, prm, reset_walls=True):
     per-particle factors; returns the lengths of the fluid and wall lists."""
     adami = prm.wall_model == WALL_ADAMI
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
-    n_fluid, n_wall = sort_by_cell(src.x, src.kind, src.index, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
+    n_fluid, n_wall, nx = sort_by_cell(src.x, src.kind, src.index, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
                                    w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
                                    w.most_in_cell)
     gather_state(w.perm, w.cell_of, src.x, src.v, src.rho, src.e, src.p, src.m, src.x_start, src.v_start, src.rho_start,
@@ -577,7 +611,7 @@ def sort_into(src, dst, w, grid, prm, reset_walls=True):
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
                  dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
                  clamp, reset_walls)
-    return n_fluid, n_wall
+    return n_fluid, n_wall, nx
 
 
 @jit()
@@ -605,7 +639,7 @@ def sort_particles_into(own, dst, w, grid, prm, reset_walls=True):
     index order) and the latest rates: the state at the start of a compiled call."""
     adami = prm.wall_model == WALL_ADAMI
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
-    n_fluid, n_wall = sort_by_cell(own.x, own.kind, w.identity, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
+    n_fluid, n_wall, nx = sort_by_cell(own.x, own.kind, w.identity, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
                                    w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
                                    w.most_in_cell)
     gather_state(w.perm, w.cell_of, own.x, own.v, own.rho, own.e, own.p, own.m, own.x, own.v, own.rho, own.e, own.acc,
@@ -613,7 +647,7 @@ def sort_particles_into(own, dst, w, grid, prm, reset_walls=True):
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
                  dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
                  clamp, reset_walls)
-    return n_fluid, n_wall
+    return n_fluid, n_wall, nx
 
 
 @jit(parallel=True)
@@ -676,15 +710,14 @@ def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span):
     max_steps = span.max_steps
     dt = span.dt_fixed
     dt_min = np.inf
-    nx = grid.nx
-    n_fluid, n_wall = sort_particles_into(own, s, w, grid, prm)
+    n_fluid, n_wall, nx = sort_particles_into(own, s, w, grid, prm)
     one_stage = prm.integrator <= 1
     if prm.integrator == 3 and not span.rates_ready and steps < max_steps and t_stop - t > 1e-12:
         evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)  # rates at the initial state
     while steps < max_steps and t_stop - t > 1e-12:
         if one_stage or prm.integrator == 2:
             if steps > 0:
-                n_fluid, n_wall = sort_into(s, s2, w, grid, prm)
+                n_fluid, n_wall, nx = sort_into(s, s2, w, grid, prm)
                 s, s2 = s2, s
             evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
         if span.dt_fixed <= 0.0:
@@ -703,7 +736,7 @@ def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span):
                        n_fluid, 0.5 * dt, 0.5 * dt, False)
             if planes.shape[0] > 0:
                 reflect_off_planes(s.x, s.v, s.kind, planes, prm.restitution)
-            n_fluid, n_wall = sort_into(s, s2, w, grid, prm)
+            n_fluid, n_wall, nx = sort_into(s, s2, w, grid, prm)
             s, s2 = s2, s
             evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
             symplectic_corrector(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, s.acc, s.drho, s.de,
@@ -722,13 +755,13 @@ def evaluate_once(own, grid, kernel, terms, prm, s, w, planes, shepard_out, rho_
     tests and the free-surface flags of snapshots). ``moments``: only the fluid sums (div r, CSPM)."""
     literally(kernel)
     literally(terms)
-    n_fluid, n_wall = sort_particles_into(own, s, w, grid, prm, not moments)
+    n_fluid, n_wall, nx = sort_particles_into(own, s, w, grid, prm, not moments)
     if moments:
         near = near_buffer(w.near, w.most_in_cell, s.x.shape[0])
-        fluid_moments_pass(s.x, s.rho, s.m, s.kind, s.cell, w.cell_start, grid.nx, kernel, prm, w.fluid_list,
+        fluid_moments_pass(s.x, s.rho, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
     else:
-        evaluate(s, w, n_fluid, n_wall, grid.nx, kernel, terms, prm, planes)
+        evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
     for k in range(s.x.shape[0]):
         a = s.index[k]
         if s.kind[k] == FLUID:  # the fluid sums exist for the fluid only
@@ -801,8 +834,10 @@ class WeaklyCompressible(Scheme):
 
     def prepare(self, particles: Particles) -> None:
         n = particles.n
+        # the compiled calls sort into self.work, touching only the cells near the fluid (sort_by_cell):
+        # a grid of up to a million cells beyond 16 per particle costs memory (12 MB), not time
         self.grid = CellGrid.for_box(self.domain[0], self.domain[1], self.kernel.radius(self.params.h),
-                                     n, self.search, bins=False)  # the compiled calls sort into self.work
+                                     n, self.search, bins=False, spare_cells=SPARE_CELLS)
         self.grid_shape = GridShape(self.grid.origin, self.grid.cell_size, self.grid.nx, self.grid.ny)
         self.terms = terms_of(self.params, bool(np.any(particles.kind == WALL)))
         self.state = sorted_state(n, particles.dim)
