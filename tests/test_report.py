@@ -51,6 +51,36 @@ def test_animation_frames_drawn_during_the_run_show_the_snapshots(tmp_path):
     assert run_folder.animation_path(sim.run_dir).stat().st_mtime >= snaps[-1].stat().st_mtime
 
 
+def test_animation_frames_paint_each_fluid_particle_in_its_colour_where_it_is(run_dir):
+    """Each frame is painted from the arrays: every fluid particle's pixel has the colour of its
+    value on the scale (here half the fluid at the top of the scale, half at the bottom), at the
+    particle's place in the axes; the pixels away from every particle keep the background."""
+    import numpy as np
+    from sphlab.io.snapshots import read_snapshot
+    from sphlab.particles import FLUID
+    params, summary = run_folder.load_run(run_dir)
+    snaps, _ = run_folder.snapshot_times(run_dir)
+    t, _, fields = read_snapshot(snaps[-1])
+    fluid = np.flatnonzero(fields["kind"] == FLUID)
+    top, bottom = fluid[::2], fluid[1::2]
+    speed = np.zeros(len(fields["kind"]))
+    speed[top] = 5.0  # beyond the scale's top: its last colour
+    fields = dict(fields, speed=speed)
+    recorder = animation.FrameRecorder(dict(params, case="dambreak"), summary, "speed", (0.0, 1.0))
+    recorder.add(0, t, fields)
+    frame, painter = recorder.pixels[0], recorder._painter
+    at = painter.to_pixels.transform(fields["x"])
+    rows = painter.height - 1 - np.floor(at[:, 1]).astype(int)  # the pixel at each particle's centre
+    cols = np.floor(at[:, 0]).astype(int)
+    assert (frame[rows[top], cols[top]] == painter.table[255]).all(axis=-1).mean() > 0.9  # (a neighbour's disc may overlap)
+    assert (frame[rows[bottom], cols[bottom]] == painter.table[0]).all(axis=-1).mean() > 0.9
+    recorder.add(1, t, dict(fields, speed=np.zeros_like(speed)))  # the same frame, every particle at the bottom
+    differ = (recorder.pixels[1] != frame).any(axis=-1)
+    x0, x1, y0, y1 = painter.clip
+    assert differ.sum() >= len(top)  # each particle at the top paints one pixel or more ...
+    assert differ[painter.height - y1:painter.height - y0, x0:x1].sum() == differ.sum()  # ... inside the axes
+
+
 @pytest.fixture()
 def copy_dir(run_dir, tmp_path) -> Path:
     """A copy of the tiny run to change (the module's run stays as the run left it)."""

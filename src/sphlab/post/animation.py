@@ -73,9 +73,12 @@ class FrameRecorder:
     """The frames of an animation, drawn one at a time as snapshots come (during a run, on the
     output thread, or from the files afterwards), each at once turned into pixels.
 
-    The axes, walls and colour bar are drawn once, with the first frame; each frame then draws
-    only the particles and the title over that background (blitting), straight from the
-    arrays. Uses its own figure (no pyplot state), so it can draw on any one thread.
+    The axes, walls, colour bar and the title's place are drawn once, by Matplotlib, with the
+    first frame. Each frame is then painted straight from the arrays into a copy of those pixels
+    (:class:`FramePainter`: a disc of one particle spacing per fluid particle, coloured through
+    the colour map's table, and the title's text), about 1 ms a frame instead of the 15-20 ms
+    of Matplotlib's scatter and text drawing. Uses its own figure (no pyplot state), so it can
+    draw on any one thread.
     """
 
     def __init__(self, params: dict, summary: dict, field: str, limits: tuple[float, float], dpi: int = 72,
@@ -90,7 +93,7 @@ class FrameRecorder:
         self.limits = limits
         self.dpi = dpi
         self.pixels: dict[int, np.ndarray] = {}  # snapshot index -> RGB frame
-        self._fig = None
+        self._painter: FramePainter | None = None
 
     def _setup(self, t: float, fields: dict) -> None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -108,33 +111,26 @@ class FrameRecorder:
         ax.set_xlim(*xlim)
         ax.set_ylim(*ylim)
         cmap = "inferno" if name == "T" else "plasma" if name == "speed" else "viridis"
-        self._sc = scatter_particles(ax, fields, name, field_label(name), cmap=cmap, vmin=self.limits[0],
-                            vmax=self.limits[1], dx=dx, marker=presentation(self.case).marker)
-        self._title = ax.set_title(self._title_text(t))
-        self._sc.set_animated(True)
-        self._title.set_animated(True)
+        sc = scatter_particles(ax, fields, name, field_label(name), cmap=cmap, vmin=self.limits[0],
+                               vmax=self.limits[1], dx=dx, marker=presentation(self.case).marker)
+        title = ax.set_title(self._title_text(t))
+        colour = title.get_color()
+        sc.set_visible(False)  # painted by the painter, over the background drawn here
+        title.set_color("none")  # (a title with no colour keeps its room in the layout)
         fig.canvas.draw()  # the layout and the background, once
-        fig.set_layout_engine("none")
-        self._background = fig.canvas.copy_from_bbox(fig.bbox)
-        self._ax = ax
-        self._fig = fig
+        self._painter = FramePainter(fig, ax, sc, title, dx, colour)
 
     def _title_text(self, t: float) -> str:
         return f"{self.case}: {field_label(self.field)}, t = {t:.3f} s"
 
     def add(self, index: int, t: float, fields: dict) -> None:
         """Draw the frame of snapshot ``index`` (time ``t``, its arrays ``fields``)."""
-        if self._fig is None:
+        if self._painter is None:
             self._setup(t, fields)
         fl = fields["kind"] == FLUID
-        self._sc.set_offsets(fields["x"][fl])
-        self._sc.set_array(field_values(fields, self.field)[fl])
-        self._title.set_text(self._title_text(t))
-        canvas = self._fig.canvas
-        canvas.restore_region(self._background)
-        self._ax.draw_artist(self._sc)
-        self._ax.draw_artist(self._title)
-        self.pixels[index] = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+        self.pixels[index] = self._painter.paint(fields["x"][fl], field_values(fields, self.field)[fl],
+                                                 self._title_text(t))
+
 
     def write(self, run_dir: Path, indices, *, fps: int = 8, fmt: str | None = None) -> Path:
         """Encode the frames of the snapshots ``indices`` (in order) as ``plots/animation.mp4``
@@ -152,6 +148,64 @@ class FrameRecorder:
         if other.exists():  # one animation per run folder: drop one of the other format
             other.unlink()
         return path
+
+
+class FramePainter:
+    """The pixels of one frame: the background of a figure drawn once (axes, walls, colour bar),
+    the fluid particles painted over it as discs one particle spacing across, clipped to the
+    axes, coloured as the hidden scatter ``sc`` would be (its colour map and limits), and the
+    title's text in the title's place and font (Pillow, with the font file Matplotlib uses)."""
+
+    def __init__(self, fig, ax, sc, title, dx: float, title_colour):
+        from matplotlib import font_manager
+        from matplotlib.colors import to_rgb
+        from PIL import ImageFont
+        self.background = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        self.height = self.background.shape[0]
+        self.to_pixels = ax.transData.frozen()  # data -> display (origin at the bottom left)
+        box = ax.bbox
+        self.clip = (int(np.ceil(box.x0)), int(np.floor(box.x1)), int(np.ceil(box.y0)), int(np.floor(box.y1)))
+        per_m = abs(self.to_pixels.transform([[dx, 0.0]])[0, 0] - self.to_pixels.transform([[0.0, 0.0]])[0, 0])
+        self.shift, self.stamp = disc_offsets(0.95 * dx * per_m)
+        self.norm = sc.norm
+        self.table = (np.asarray(sc.cmap(np.linspace(0.0, 1.0, 256)))[:, :3] * 255.0 + 0.5).astype(np.uint8)
+        renderer = fig.canvas.get_renderer()
+        extent = title.get_window_extent(renderer)
+        self.title_at = (0.5 * (extent.x0 + extent.x1), self.height - 0.5 * (extent.y0 + extent.y1))
+        prop = title.get_fontproperties()
+        self.font = ImageFont.truetype(font_manager.findfont(prop), max(int(round(prop.get_size_in_points()
+                                                                                      * fig.dpi / 72.0)), 1))
+        self.title_colour = tuple(int(255 * c + 0.5) for c in to_rgb(title_colour))
+
+    def paint(self, x: np.ndarray, values: np.ndarray, title: str) -> np.ndarray:
+        from PIL import Image, ImageDraw
+        frame = self.background.copy()
+        if len(x):
+            at = self.to_pixels.transform(x)
+            col = np.floor(at[:, 0] + self.shift).astype(np.int64)
+            row = np.floor(at[:, 1] + self.shift).astype(np.int64)
+            scaled = np.ma.filled(self.norm(values), np.nan)
+            index = np.clip(np.nan_to_num(scaled * 255.0, nan=0.0), 0, 255).astype(np.int64)
+            colours = self.table[index]
+            x0, x1, y0, y1 = self.clip
+            for dc, dr in self.stamp:
+                c, r = col + dc, row + dr
+                inside = (c >= x0) & (c < x1) & (r >= y0) & (r < y1)
+                frame[self.height - 1 - r[inside], c[inside]] = colours[inside]
+        image = Image.fromarray(frame)
+        ImageDraw.Draw(image).text(self.title_at, title, font=self.font, fill=self.title_colour, anchor="mm")
+        return np.asarray(image).copy()
+
+
+def disc_offsets(diameter: float) -> tuple[float, list[tuple[int, int]]]:
+    """The stamp of a disc ``diameter`` pixels across: the shift of its first pixel from the
+    centre, and the offsets (column, row) of its pixels from there (a full square up to 3 pixels
+    across, so that neighbours one spacing apart leave no gap)."""
+    side = max(int(np.ceil(diameter)), 1)
+    centre = 0.5 * (side - 1)
+    offsets = [(dc, dr) for dr in range(side) for dc in range(side)
+               if side <= 3 or (dc - centre) ** 2 + (dr - centre) ** 2 <= (0.5 * side) ** 2]
+    return -centre, offsets
 
 
 def animate(run_dir: Path, field: str | None = None, *, max_frames: int = ANIMATION_FRAMES, fps: int = 8, dpi: int = 72,
