@@ -180,7 +180,12 @@ _LOADED: list = []  # compile results loaded from the cache files (their code mu
 _COMPILE_CHILD = """
 import importlib, pickle, sys
 module, name, sig = pickle.loads(sys.stdin.buffer.read())
-getattr(importlib.import_module(module), name).compile(sig)
+dispatcher = getattr(importlib.import_module(module), name)
+# the parallel loops' callees found in the cache link against the threading layer's symbols
+# (allocate_sched...), which only a compile of a parallel loop would otherwise load
+from numba.np.ufunc.parallel import _launch_threads
+_launch_threads()
+dispatcher.compile(sig)
 """
 
 

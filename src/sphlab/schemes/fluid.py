@@ -421,7 +421,7 @@ def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, kernel, prm, wa
 
 
 @jit(parallel=True, vectorise=True)
-def fluid_moments_pass(x, rho, m, kind, cell, cell_start, nx, kernel, prm, fluid_list, n_fluid,
+def fluid_moments_pass(x, volume, m, kind, cell, cell_start, nx, kernel, prm, fluid_list, n_fluid,
                        div_r, shepard, rho_cspm, cspm_inv, near):
     """Sums over the SPH neighbours of each fluid particle (itself included): the free-surface
     indicator div r = sum_b V_b (x_b - x_a) . grad_w_ab (Lee et al. 2008), the Shepard sum, the
@@ -448,7 +448,7 @@ def fluid_moments_pass(x, rho, m, kind, cell, cell_start, nx, kernel, prm, fluid
             ry = xa1 - x[b, 1]
             r = np.sqrt(rx * rx + ry * ry)
             wab = kernel_w(kernel, r, h)
-            vb = m[b] / rho[b]
+            vb = volume[b]  # m_b / rho_b, made by the sort (and the wall pass) with rho_b
             f = kernel_dwdr(kernel, r, h) / max(r, 1e-12 * h)
             gw0 = f * rx
             gw1 = f * ry
@@ -625,7 +625,7 @@ def evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes):
         wall_pressure_pass(s.x, s.rho, s.p, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.wall_list,
                            n_wall, w.p_rho2, w.volume, near)
     if prm.fluid_pass:
-        fluid_moments_pass(s.x, s.rho, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
+        fluid_moments_pass(s.x, w.volume, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
         apply_fluid_moments(s.x, s.rho, s.rho_start, s.p, s.m, s.free_surface, w.div_r, w.rho_cspm, planes, prm,
                             w.fluid_list, n_fluid, w.p_rho2, w.volume)
@@ -758,7 +758,7 @@ def evaluate_once(own, grid, kernel, terms, prm, s, w, planes, shepard_out, rho_
     n_fluid, n_wall, nx = sort_particles_into(own, s, w, grid, prm, not moments)
     if moments:
         near = near_buffer(w.near, w.most_in_cell, s.x.shape[0])
-        fluid_moments_pass(s.x, s.rho, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
+        fluid_moments_pass(s.x, w.volume, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
     else:
         evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
