@@ -672,3 +672,32 @@ def test_cspm_inverse_and_its_fallback_where_the_moments_are_ill_conditioned():
     plain = (volume[nb] * (f[nb] - f[a])) @ ((vectorised(kernel.dwdr)(r, h) / r)[:, None] * r_vec)
     assert np.all(np.isfinite(g))
     np.testing.assert_allclose(g, plain, rtol=1e-12, atol=0)
+
+
+def test_sort_by_the_fluids_window_gives_the_all_pairs_rates():
+    """The sort numbers only the cells near the fluid (walls beyond go to one last cell that no
+    loop walks). On a dam break, whose wall particles run along a floor seven column widths long
+    and up both side walls, the rates, the dummy walls' Adami pressures and the free-surface sums
+    are those of the direct (all-pairs) search, to round-off: the sums run in another order
+    (1e-10 of each field's scale; missing neighbours, or a wall pressure left at zero, are of
+    order one)."""
+    from sphlab.schemes import fluid
+    results = {}
+    for search in ("grid", "direct"):
+        case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008, "neighbours.search": search})
+        scheme, particles = case.scheme, case.particles
+        particles.v[:] = np.random.default_rng(3).normal(0.0, 0.3, particles.v.shape) * (particles.kind == FLUID)[:, None]
+        scheme.prepare(particles)
+        out = scheme.evaluate(particles)
+        moments = scheme.evaluate(particles, moments_only=True)
+        results[search] = dict(acc=out["acc"], drho=out["drho"], p=particles.p.copy(), div_r=moments["div_r"])
+        if search == "grid":  # the window is a small part of the grid
+            _, _, window_nx = fluid.sort_particles_into(scheme.own_arrays(particles), scheme.state, scheme.work,
+                                                        scheme.grid_shape, scheme.params)
+            assert window_nx < scheme.grid.nx / 3
+    walls = case.particles.kind == VIRTUAL
+    assert np.count_nonzero(results["direct"]["p"][walls]) > 20  # walls with water near have a pressure
+    for name, values in results["direct"].items():
+        scale = np.abs(values).max()
+        assert scale > 0, name
+        np.testing.assert_allclose(results["grid"][name], values, rtol=0, atol=1e-10 * scale, err_msg=name)
