@@ -508,6 +508,63 @@ def apply_fluid_moments(x, rho, rho_start, p, m, free_surface, div_r, rho_cspm, 
         volume[a] = m[a] / rho[a]
 
 
+@jit(inline=True)
+def rate_sums(row, count, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, terms, prm, hydro_factor, acc0, acc1,
+              use_cspm):
+    """The sums of :func:`rates_pass` over the ``count`` neighbours ``row`` of fluid particle
+    ``a``: continuity (eq. 3) with the optional density diffusion, momentum (eq. 4: pressure, or
+    with ``use_cspm`` the CSPM pressure sums q_a = sum_b V_b (p_b - p_a) grad_w_ab; Monaghan's
+    artificial viscosity, eq. 8; Morris's laminar viscosity) added to ``acc0, acc1``, energy
+    (eq. 5). Returns (drho, de, acc0, acc1, q0, q1)."""
+    h = prm.h
+    xa0 = x[a, 0]
+    xa1 = x[a, 1]
+    va0 = v[a, 0]
+    va1 = v[a, 1]
+    rho_a = rho[a]
+    p_a = p[a]
+    pr_a = p_rho2[a]
+    drho_a = 0.0
+    de_a = 0.0
+    gp0 = 0.0
+    gp1 = 0.0
+    for k in range(count):
+        b = row[k]
+        rx = xa0 - x[b, 0]
+        ry = xa1 - x[b, 1]
+        r2 = rx * rx + ry * ry
+        r = np.sqrt(r2)
+        f = kernel_dwdr(kernel, r, h) / r
+        gw0 = f * rx  # grad_w_ab
+        gw1 = f * ry
+        vx = va0 - v[b, 0]  # v_ab
+        vy = va1 - v[b, 1]
+        m_b = m[b]
+        rho_b = rho[b]
+        v_dot_gw = vx * gw0 + vy * gw1
+        inv_eta = inv_r2_eta2(r2, h)
+        drho_a += continuity_ab(m_b, v_dot_gw)  # eq. (3)
+        if (terms & TERM_DENSITY_DIFFUSION) != 0:
+            hydro = hydro_factor * (prm.gx * rx + prm.gy * ry)
+            fluid_b = 1.0 if kind[b] == FLUID else 0.0  # between fluid particles only
+            drho_a += fluid_b * density_diffusion_ab(rho_a, rho_b, volume[b], rx * gw0 + ry * gw1, inv_eta,
+                                                     hydro, prm.delta, h, prm.c0)
+        pi_ab = monaghan_pi_ab(vx * rx + vy * ry, inv_eta, h, prm.c0, 0.5 * (rho_a + rho_b),
+                               prm.alpha, prm.beta)  # eq. (8)
+        s_ab, q_ab = momentum_ab(m_b, pr_a, p_rho2[b], pi_ab, use_cspm, volume[b], p_a, p[b])  # eq. (4)
+        acc0 -= s_ab * gw0
+        acc1 -= s_ab * gw1
+        if use_cspm:
+            gp0 += q_ab * gw0
+            gp1 += q_ab * gw1
+        if (terms & TERM_VISCOSITY) != 0:
+            k_visc = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, rx * gw0 + ry * gw1, inv_eta)
+            acc0 += k_visc * vx
+            acc1 += k_visc * vy
+        de_a += energy_rate_ab(m_b, pr_a, p_rho2[b], pi_ab, v_dot_gw)  # eq. (5)
+    return drho_a, de_a, acc0, acc1, gp0, gp1
+
+
 @jit(parallel=True, vectorise=True)
 def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, shepard, cspm_inv, p_rho2,
                volume, drho, acc, de, fluid_list, n_fluid, near):
@@ -518,7 +575,6 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
     is summed while the neighbours are listed; the sums over the other neighbours vectorise."""
     literally(kernel)
     literally(terms)
-    h = prm.h
     support2 = prm.support_radius * prm.support_radius
     hydro_factor = prm.rho0 / (prm.c0 * prm.c0) if prm.delta_form == 2 else 0.0
     lj_walls = (terms & TERM_LENNARD_JONES) != 0
@@ -526,11 +582,6 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
         a = fluid_list[i]
         xa0 = x[a, 0]
         xa1 = x[a, 1]
-        va0 = v[a, 0]
-        va1 = v[a, 1]
-        rho_a = rho[a]
-        p_a = p[a]
-        pr_a = p_rho2[a]
         use_cspm = (terms & TERM_CSPM) != 0 and shepard[a] < prm.cspm_threshold
         row = near[numba.get_thread_id()]
         acc0 = 0.0
@@ -546,47 +597,17 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
                 acc1 += f_lj * ry
         count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, -1,
                                       WALL if lj_walls else -1, False, row)
-        drho_a = 0.0
-        de_a = 0.0
-        gp0 = 0.0  # CSPM: q_a = sum_b V_b (p_b - p_a) grad_w_ab
-        gp1 = 0.0
-        for k in range(count):
-            b = row[k]
-            rx = xa0 - x[b, 0]
-            ry = xa1 - x[b, 1]
-            r2 = rx * rx + ry * ry
-            r = np.sqrt(r2)
-            f = kernel_dwdr(kernel, r, h) / r
-            gw0 = f * rx  # grad_w_ab
-            gw1 = f * ry
-            vx = va0 - v[b, 0]  # v_ab
-            vy = va1 - v[b, 1]
-            m_b = m[b]
-            rho_b = rho[b]
-            v_dot_gw = vx * gw0 + vy * gw1
-            inv_eta = inv_r2_eta2(r2, h)
-            drho_a += continuity_ab(m_b, v_dot_gw)  # eq. (3)
-            if (terms & TERM_DENSITY_DIFFUSION) != 0:
-                hydro = hydro_factor * (prm.gx * rx + prm.gy * ry)
-                fluid_b = 1.0 if kind[b] == FLUID else 0.0  # between fluid particles only
-                drho_a += fluid_b * density_diffusion_ab(rho_a, rho_b, volume[b], rx * gw0 + ry * gw1, inv_eta,
-                                                         hydro, prm.delta, h, prm.c0)
-            pi_ab = monaghan_pi_ab(vx * rx + vy * ry, inv_eta, h, prm.c0, 0.5 * (rho_a + rho_b),
-                                   prm.alpha, prm.beta)  # eq. (8)
-            s_ab, q_ab = momentum_ab(m_b, pr_a, p_rho2[b], pi_ab, use_cspm, volume[b], p_a, p[b])  # eq. (4)
-            acc0 -= s_ab * gw0
-            acc1 -= s_ab * gw1
-            if use_cspm:
-                gp0 += q_ab * gw0
-                gp1 += q_ab * gw1
-            if (terms & TERM_VISCOSITY) != 0:
-                k_visc = morris_viscosity_ab(m_b, prm.mu, prm.mu, rho_a, rho_b, rx * gw0 + ry * gw1, inv_eta)
-                acc0 += k_visc * vx
-                acc1 += k_visc * vy
-            de_a += energy_rate_ab(m_b, pr_a, p_rho2[b], pi_ab, v_dot_gw)  # eq. (5)
+        # two copies of the pair loop, each with its CSPM choice fixed, so that each vectorises
+        # (one loop with the choice inside it ran 1.4 times slower, even where no particle used CSPM)
+        if use_cspm:
+            drho_a, de_a, acc0, acc1, gp0, gp1 = rate_sums(row, count, a, x, v, rho, p, m, kind, p_rho2, volume,
+                                                           kernel, terms, prm, hydro_factor, acc0, acc1, True)
+        else:
+            drho_a, de_a, acc0, acc1, gp0, gp1 = rate_sums(row, count, a, x, v, rho, p, m, kind, p_rho2, volume,
+                                                           kernel, terms, prm, hydro_factor, acc0, acc1, False)
         if use_cspm:  # eq. (4) with the CSPM pressure gradient
             da0, da1 = cspm_pressure_acceleration(cspm_inv[a, 0], cspm_inv[a, 1], cspm_inv[a, 2], cspm_inv[a, 3],
-                                                  gp0, gp1, rho_a)
+                                                  gp0, gp1, rho[a])
             acc0 += da0
             acc1 += da1
         acc0 += prm.gx  # gravity, eq. (4)
