@@ -131,7 +131,6 @@ class FrameRecorder:
         self.pixels[index] = self._painter.paint(fields["x"][fl], field_values(fields, self.field)[fl],
                                                  self._title_text(t))
 
-
     def write(self, run_dir: Path, indices, *, fps: int = 8, fmt: str | None = None) -> Path:
         """Encode the frames of the snapshots ``indices`` (in order) as ``plots/animation.mp4``
         (imageio-ffmpeg installed, and ``fmt`` not "gif") or ``plots/animation.gif``."""
@@ -178,6 +177,7 @@ class FramePainter:
         self.title_colour = tuple(int(255 * c + 0.5) for c in to_rgb(title_colour))
 
     def paint(self, x: np.ndarray, values: np.ndarray, title: str) -> np.ndarray:
+        """The RGB frame of fluid particles at ``x`` with ``values``, under ``title``."""
         from PIL import Image, ImageDraw
         frame = self.background.copy()
         if len(x):
