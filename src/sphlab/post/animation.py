@@ -185,12 +185,13 @@ class FramePainter:
             col = np.floor(at[:, 0] + self.shift).astype(np.int64)
             row = np.floor(at[:, 1] + self.shift).astype(np.int64)
             scaled = np.ma.filled(self.norm(values), np.nan)
+            drawn = np.isfinite(scaled)  # NaN (or infinite) values are not drawn, as in Matplotlib's scatter
             index = np.clip(np.nan_to_num(scaled * 255.0, nan=0.0), 0, 255).astype(np.int64)
             colours = self.table[index]
             x0, x1, y0, y1 = self.clip
             for dc, dr in self.stamp:
                 c, r = col + dc, row + dr
-                inside = (c >= x0) & (c < x1) & (r >= y0) & (r < y1)
+                inside = drawn & (c >= x0) & (c < x1) & (r >= y0) & (r < y1)
                 frame[self.height - 1 - r[inside], c[inside]] = colours[inside]
         image = Image.fromarray(frame)
         ImageDraw.Draw(image).text(self.title_at, title, font=self.font, fill=self.title_colour, anchor="mm")
