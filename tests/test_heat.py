@@ -11,7 +11,7 @@ from sphlab.io import list_snapshots, read_particles
 from sphlab.kernels import get_kernel
 from sphlab.particles import FLUID, Particles
 from sphlab.reference.heat import plate_transient
-from sphlab.schemes.heat import HeatConduction, conduction_rates
+from sphlab.schemes.heat import HeatConduction, conduction_rates, conduction_tables
 
 
 def lattice_block(n: int, dx: float, origin: float = 0.37) -> np.ndarray:
@@ -29,7 +29,7 @@ def conduction_on(x, kernel, h, alpha, T):
                             ghost_offset=np.zeros(0), ghost_scale=np.zeros(0))
     scheme.prepare(particles)
     rate = np.zeros(len(x))
-    conduction_rates(T, scheme.neighbour_table, scheme.weight_table, rate)
+    conduction_rates(T, *scheme.tables.arrays(), rate)
     return rate
 
 
@@ -84,6 +84,33 @@ def test_laplacian_of_a_quadratic_field(kernel_name):
     # plate's virtual particles are there to fill it
     edge = np.any((x < lo + 0.5 * dx) | (x > hi - 0.5 * dx), axis=1)
     assert np.all(np.abs(rate[edge] / alpha - 4.0) > 0.2)
+
+
+@pytest.mark.parametrize("virtual", ["layered", "contour"])
+def test_runs_of_equal_offsets_give_the_gathered_sums(virtual):
+    """conduction_rates sums the particles whose neighbours lie at the same index offsets a whole
+    run at a time; every particle's sum must be the same, bit for bit, as its own gather over the
+    CSR lists (the same terms in the same order). Most of the plate must go through the runs (else
+    the test guards nothing), and a rough field catches a wrong offset or weight anywhere."""
+    case = sphlab.load_case("plate", overrides={"geometry.np": 24, "boundary.virtual": virtual})
+    scheme, particles = case.scheme, case.particles
+    scheme.prepare(particles)
+    T = np.random.default_rng(7).normal(size=particles.n) * 50.0
+    tables = scheme.tables
+    in_runs = int(np.sum(tables.runs[:, 1] - tables.runs[:, 0]))
+    assert in_runs >= 0.6 * len(scheme.rate), (in_runs, len(scheme.rate))
+    rate = np.full(len(scheme.rate), np.nan)
+    conduction_rates(T, *tables.arrays(), rate)
+    gathered = conduction_tables(scheme.start, scheme.index, scheme.weight, min_run=10**9)
+    assert len(gathered.runs) == 0
+    expected = np.full(len(scheme.rate), np.nan)
+    conduction_rates(T, *gathered.arrays(), expected)
+    # and the gather itself against the CSR lists, in plain NumPy (sums in the same order)
+    by_hand = np.array([sum(w * (T[a] - T[b]) for b, w in zip(scheme.index[scheme.start[a]:scheme.start[a + 1]],
+                                                              scheme.weight[scheme.start[a]:scheme.start[a + 1]]))
+                        for a in range(len(scheme.rate))])
+    np.testing.assert_array_equal(expected, by_hand)
+    np.testing.assert_array_equal(rate, expected)
 
 
 @pytest.fixture(scope="module")

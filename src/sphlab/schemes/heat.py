@@ -40,35 +40,97 @@ def _conduction_weights(x, volume, h, diffusivity, kernel, start, index, weight)
 
 
 @jit(parallel=True)
-def conduction_rates(T, neighbours, weights, rate):
-    """dT_a/dt = sum_b k_ab (T_a - T_b) for the real particles a (paper eq. 12), gather form.
+def conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weights, rate):
+    """dT_a/dt = sum_b k_ab (T_a - T_b) for the real particles a (paper eq. 12), gather form,
+    each sum over a's neighbours b in ascending order.
 
-    Row a of ``neighbours``/``weights`` lists a's neighbours and k_ab, padded to the table's width
-    with a itself and k = 0 (terms of +0.0: the sum and its bits are those of the neighbours
-    alone). A fixed trip count makes the loop 1.6x faster than over a's run of a flat list (its
-    end unpredictable to the processor), measured at np = 90."""
+    The tables are :class:`ConductionTables` (built by :func:`conduction_tables`). Run ``r``
+    holds the particles ``runs[r, 0] <= a < runs[r, 1]`` whose neighbours sit at the same index
+    offsets ``b - a = run_offsets[r, :runs[r, 2]]`` (the inside of a lattice stored row by row):
+    their sums are taken for the whole run at once, one neighbour offset after the other, which
+    reads ``T`` and the weights ``run_weights[k, a]`` contiguously and vectorises (the plate's step
+    at np = 90: 150-260 us -> 80-100 us on one thread, against one row's gather after the other), and gives every particle the same additions
+    in the same order, hence the same bits. The other particles (``rows``: near the walls) go
+    through the padded gather tables ``neighbours``/``weights``: row i lists particle rows[i]'s
+    neighbours and k_ab, padded to the table's width with a itself and k = 0 (terms of +0.0: the
+    sum and its bits are those of the neighbours alone)."""
+    for r in prange(runs.shape[0]):
+        a0 = runs[r, 0]
+        a1 = runs[r, 1]
+        # slices indexed from 0: no negative-index wrap-around test per element, so the loops
+        # vectorise (indexing T[a + off] directly runs 4x slower)
+        rate_a = rate[a0:a1]
+        t_a = T[a0:a1]
+        for i in range(a1 - a0):
+            rate_a[i] = 0.0
+        for k in range(runs[r, 2]):
+            off = run_offsets[r, k]
+            t_b = T[a0 + off:a1 + off]
+            k_ab = run_weights[k, a0:a1]
+            for i in range(a1 - a0):
+                rate_a[i] += k_ab[i] * (t_a[i] - t_b[i])  # eq. (12)
     width = neighbours.shape[1]
-    for a in prange(neighbours.shape[0]):
+    for i in prange(rows.shape[0]):
+        a = rows[i]
         s = 0.0
         t_a = T[a]
         for k in range(width):
-            s += weights[a, k] * (t_a - T[neighbours[a, k]])  # eq. (12)
+            s += weights[i, k] * (t_a - T[neighbours[i, k]])  # eq. (12)
         rate[a] = s
 
 
-def padded_tables(start: np.ndarray, index: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The neighbour lists ``index[start[a]:start[a + 1]]`` and their weights as two tables of
-    one row per particle, as wide as the longest list; the rest of a row is a itself with weight 0."""
+MIN_RUN = 8
+"""Shortest run of particles with the same neighbour offsets summed as a run (shorter ones are
+gathered row by row; a run's set-up costs about what a few rows do)."""
+
+
+@dataclass
+class ConductionTables:
+    """The neighbour lists and weights of eq. (12) laid out for :func:`conduction_rates`."""
+
+    runs: np.ndarray  # (n_runs, 3): first particle, end, number of neighbours
+    run_offsets: np.ndarray  # (n_runs, width): neighbour index offsets b - a, ascending
+    run_weights: np.ndarray  # (width, n): k_ab of the run particles, one row per neighbour
+    rows: np.ndarray  # the other particles
+    neighbours: np.ndarray  # (len(rows), width): their neighbours, padded with a itself
+    weights: np.ndarray  # (len(rows), width): their k_ab, padded with 0
+
+    def arrays(self) -> tuple:
+        return (self.runs, self.run_offsets, self.run_weights, self.rows, self.neighbours, self.weights)
+
+
+def conduction_tables(start: np.ndarray, index: np.ndarray, weight: np.ndarray,
+                      min_run: int = MIN_RUN) -> ConductionTables:
+    """Lay out the CSR lists ``index[start[a]:start[a + 1]]`` (ascending) and their weights for
+    :func:`conduction_rates`: runs of at least ``min_run`` consecutive particles with the same
+    neighbour offsets, and the rest as padded rows."""
     n = len(start) - 1
     counts = np.diff(start)
     width = max(int(counts.max()) if n else 0, 1)
-    rows = np.repeat(np.arange(n), counts)
+    rows_of = np.repeat(np.arange(n), counts)
     cols = np.arange(len(index)) - np.repeat(start[:-1], counts)
-    neighbours = np.repeat(np.arange(n, dtype=np.int64)[:, None], width, axis=1)
-    weights = np.zeros((n, width))
-    neighbours[rows, cols] = index
-    weights[rows, cols] = weight
-    return neighbours, weights
+    offsets = np.zeros((n, width), dtype=np.int64)
+    offsets[rows_of, cols] = index - rows_of
+    table_w = np.zeros((n, width))
+    table_w[rows_of, cols] = weight
+    # a particle continues its predecessor's run when its count and offsets are the same
+    same = np.zeros(n, dtype=bool)
+    if n > 1:
+        same[1:] = (counts[1:] == counts[:-1]) & np.all(offsets[1:] == offsets[:-1], axis=1)
+    first = np.flatnonzero(~same)
+    ends = np.append(first[1:], n)
+    long = (ends - first) >= min_run
+    runs = np.column_stack([first[long], ends[long], counts[first[long]]]).astype(np.int64)
+    in_run = np.zeros(n, dtype=bool)
+    for a0, a1, _ in runs:
+        in_run[a0:a1] = True
+    rows = np.flatnonzero(~in_run).astype(np.int64)
+    neighbours = offsets[rows] + rows[:, None]
+    pad = np.arange(width)[None, :] >= counts[rows][:, None]
+    neighbours[pad] = np.broadcast_to(rows[:, None], neighbours.shape)[pad]
+    return ConductionTables(runs=runs.reshape(-1, 3), run_offsets=np.ascontiguousarray(offsets[runs[:, 0]]),
+                            run_weights=np.ascontiguousarray(table_w.T), rows=rows,
+                            neighbours=np.ascontiguousarray(neighbours), weights=table_w[rows].copy())
 
 
 @jit(parallel=True)
@@ -98,8 +160,8 @@ def _max_abs(values):
 
 
 @jit()
-def advance_heat(T, rate, neighbours, weights, ghost, image, offset, scale,
-                 t0, dt, t_stop, max_steps, steady_tol):
+def advance_heat(T, rate, runs, run_offsets, run_weights, rows, neighbours, weights,
+                 ghost, image, offset, scale, t0, dt, t_stop, max_steps, steady_tol):
     """Advance up to ``max_steps`` Euler steps, to ``t_stop`` or to steady state.
 
     Returns (steps taken, time reached, max |dT/dt| at the last rate evaluation, steady flag).
@@ -111,7 +173,7 @@ def advance_heat(T, rate, neighbours, weights, ghost, image, offset, scale,
     while steps < max_steps and t_stop - t > 1e-9 * dt:
         step = min(dt, t_stop - t)
         update_ghost_temperatures(T, ghost, image, offset, scale)
-        conduction_rates(T, neighbours, weights, rate)
+        conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weights, rate)
         max_rate = _max_abs(rate)
         if max_rate < steady_tol:
             return steps, t, max_rate, True
@@ -144,8 +206,7 @@ class HeatConduction(Scheme):
     index: np.ndarray = field(default=None, repr=False)
     weight: np.ndarray = field(default=None, repr=False)
     rate: np.ndarray = field(default=None, repr=False)
-    neighbour_table: np.ndarray = field(default=None, repr=False)  # (real, width): conduction_rates
-    weight_table: np.ndarray = field(default=None, repr=False)
+    tables: ConductionTables = field(default=None, repr=False)  # conduction_rates' layout
 
     name = "heat_conduction"
 
@@ -162,7 +223,7 @@ class HeatConduction(Scheme):
         call_with_literals(_conduction_weights, (4,), particles.x, volume, self.h, self.diffusivity,
                            self.kernel.code, self.start, self.index, self.weight)
         self.rate = np.zeros(n_real)
-        self.neighbour_table, self.weight_table = padded_tables(self.start, self.index, self.weight)
+        self.tables = conduction_tables(self.start, self.index, self.weight)
 
     def stable_dt(self) -> float:
         """Largest stable explicit-Euler step.
@@ -203,7 +264,7 @@ class HeatConduction(Scheme):
 
     def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int):
         steps, t_new, max_rate, steady = advance_heat(
-            particles.T, self.rate, self.neighbour_table, self.weight_table,
+            particles.T, self.rate, *self.tables.arrays(),
             self.ghost, self.ghost_image, self.ghost_offset, self.ghost_scale,
             t, self.dt, t_stop, max_steps, self.steady_tol)
         self.max_rate = float(max_rate)
