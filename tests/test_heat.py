@@ -11,7 +11,7 @@ from sphlab.io import list_snapshots, read_particles
 from sphlab.kernels import get_kernel
 from sphlab.particles import FLUID, Particles
 from sphlab.reference.heat import plate_transient
-from sphlab.schemes.heat import HeatConduction, conduction_rates, conduction_tables
+from sphlab.schemes.heat import MIN_RUN, RUN_WEIGHT_RTOL, HeatConduction, conduction_rates, conduction_tables
 
 
 def lattice_block(n: int, dx: float, origin: float = 0.37) -> np.ndarray:
@@ -88,10 +88,13 @@ def test_laplacian_of_a_quadratic_field(kernel_name):
 
 @pytest.mark.parametrize("virtual", ["layered", "contour"])
 def test_runs_of_equal_offsets_give_the_gathered_sums(virtual):
-    """conduction_rates sums the particles whose neighbours lie at the same index offsets a whole
-    run at a time; every particle's sum must be the same, bit for bit, as its own gather over the
-    CSR lists (the same terms in the same order). Most of the plate must go through the runs (else
-    the test guards nothing), and a rough field catches a wrong offset or weight anywhere."""
+    """conduction_rates sums the particles whose neighbours lie at the same index offsets, with
+    the same weights, a whole run at a time, with one weight per offset (the run's first
+    particle's). Every particle's rate must be its own gather over the CSR lists up to the
+    weights' spread in a run: |error| <= width * RUN_WEIGHT_RTOL * max|k| * max|T_a - T_b|
+    (plus round-off, far smaller). Most of the plate must go through the runs (else the test
+    guards nothing), and a rough field catches a wrong offset or weight anywhere; a run whose
+    weights differ by more than the tolerance must be gathered instead."""
     case = sphlab.load_case("plate", overrides={"geometry.np": 24, "boundary.virtual": virtual})
     scheme, particles = case.scheme, case.particles
     scheme.prepare(particles)
@@ -105,12 +108,20 @@ def test_runs_of_equal_offsets_give_the_gathered_sums(virtual):
     assert len(gathered.runs) == 0
     expected = np.full(len(scheme.rate), np.nan)
     conduction_rates(T, *gathered.arrays(), expected)
-    # and the gather itself against the CSR lists, in plain NumPy (sums in the same order)
+    # the gather itself against the CSR lists, in plain Python (the same sums in the same order)
     by_hand = np.array([sum(w * (T[a] - T[b]) for b, w in zip(scheme.index[scheme.start[a]:scheme.start[a + 1]],
                                                               scheme.weight[scheme.start[a]:scheme.start[a + 1]]))
                         for a in range(len(scheme.rate))])
     np.testing.assert_array_equal(expected, by_hand)
-    np.testing.assert_array_equal(rate, expected)
+    width = int(np.max(np.diff(scheme.start)))
+    bound = width * RUN_WEIGHT_RTOL * np.max(np.abs(scheme.weight)) * np.ptp(T)
+    assert np.max(np.abs(rate - expected)) <= bound, (np.max(np.abs(rate - expected)), bound)
+    # one particle's weights moved by 1e-9: its run is no longer summed as a run
+    a = int(tables.runs[len(tables.runs) // 2, 0]) + MIN_RUN
+    weight = scheme.weight.copy()
+    weight[scheme.start[a]:scheme.start[a + 1]] *= 1 + 1e-9
+    moved = conduction_tables(scheme.start, scheme.index, weight)
+    assert a in moved.rows and len(moved.rows) > len(tables.rows)
 
 
 @pytest.fixture(scope="module")

@@ -46,14 +46,14 @@ def conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weight
 
     The tables are :class:`ConductionTables` (built by :func:`conduction_tables`). Run ``r``
     holds the particles ``runs[r, 0] <= a < runs[r, 1]`` whose neighbours sit at the same index
-    offsets ``b - a = run_offsets[r, :runs[r, 2]]`` (the inside of a lattice stored row by row):
-    their sums are taken for the whole run at once, one neighbour offset after the other, which
-    reads ``T`` and the weights ``run_weights[k, a]`` contiguously and vectorises (the plate's step
-    at np = 90: 150-260 us -> 80-100 us on one thread, against one row's gather after the other), and gives every particle the same additions
-    in the same order, hence the same bits. The other particles (``rows``: near the walls) go
-    through the padded gather tables ``neighbours``/``weights``: row i lists particle rows[i]'s
-    neighbours and k_ab, padded to the table's width with a itself and k = 0 (terms of +0.0: the
-    sum and its bits are those of the neighbours alone)."""
+    offsets ``b - a = run_offsets[r, k]`` with the same weights ``run_weights[r, k]``,
+    ``k < runs[r, 2]`` (the inside of a lattice stored row by row, where k_ab depends on the
+    offset alone): their sums are taken for the whole run at once, one offset after the other,
+    reading ``T`` contiguously (vectorised; the plate's step at np = 90: 150-260 us -> 50-60 us
+    on one thread against one row's gather after the other). The other particles (``rows``:
+    near the walls) are gathered through the padded tables ``neighbours``/``weights``: row i
+    lists particle rows[i]'s neighbours and k_ab, padded to the table's width with a itself and
+    k = 0 (terms of +0.0: the sum and its bits are those of the neighbours alone)."""
     for r in prange(runs.shape[0]):
         a0 = runs[r, 0]
         a1 = runs[r, 1]
@@ -66,9 +66,9 @@ def conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weight
         for k in range(runs[r, 2]):
             off = run_offsets[r, k]
             t_b = T[a0 + off:a1 + off]
-            k_ab = run_weights[k, a0:a1]
+            k_ab = run_weights[r, k]
             for i in range(a1 - a0):
-                rate_a[i] += k_ab[i] * (t_a[i] - t_b[i])  # eq. (12)
+                rate_a[i] += k_ab * (t_a[i] - t_b[i])  # eq. (12)
     width = neighbours.shape[1]
     for i in prange(rows.shape[0]):
         a = rows[i]
@@ -82,6 +82,11 @@ def conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weight
 MIN_RUN = 8
 """Shortest run of particles with the same neighbour offsets summed as a run (shorter ones are
 gathered row by row; a run's set-up costs about what a few rows do)."""
+RUN_WEIGHT_RTOL = 1e-12
+"""How far a run particle's own k_ab may lie from the run's (its first particle's), relative to
+the largest |k_ab|, for the run to be summed with one weight per offset. On a lattice the weights
+of one offset differ only by the round-off of the positions (up to 5e-14 on the plate); a run
+whose weights differ by more is gathered row by row."""
 
 
 @dataclass
@@ -90,7 +95,7 @@ class ConductionTables:
 
     runs: np.ndarray  # (n_runs, 3): first particle, end, number of neighbours
     run_offsets: np.ndarray  # (n_runs, width): neighbour index offsets b - a, ascending
-    run_weights: np.ndarray  # (width, n): k_ab of the run particles, one row per neighbour
+    run_weights: np.ndarray  # (n_runs, width): the k_ab of the offsets
     rows: np.ndarray  # the other particles
     neighbours: np.ndarray  # (len(rows), width): their neighbours, padded with a itself
     weights: np.ndarray  # (len(rows), width): their k_ab, padded with 0
@@ -103,7 +108,7 @@ def conduction_tables(start: np.ndarray, index: np.ndarray, weight: np.ndarray,
                       min_run: int = MIN_RUN) -> ConductionTables:
     """Lay out the CSR lists ``index[start[a]:start[a + 1]]`` (ascending) and their weights for
     :func:`conduction_rates`: runs of at least ``min_run`` consecutive particles with the same
-    neighbour offsets, and the rest as padded rows."""
+    neighbour offsets and weights (within :data:`RUN_WEIGHT_RTOL`), and the rest as padded rows."""
     n = len(start) - 1
     counts = np.diff(start)
     width = max(int(counts.max()) if n else 0, 1)
@@ -120,6 +125,10 @@ def conduction_tables(start: np.ndarray, index: np.ndarray, weight: np.ndarray,
     first = np.flatnonzero(~same)
     ends = np.append(first[1:], n)
     long = (ends - first) >= min_run
+    scale = float(np.max(np.abs(weight))) if len(weight) else 0.0
+    for r in np.flatnonzero(long):  # one weight per offset: the run's first particle's
+        w = table_w[first[r]:ends[r]]
+        long[r] = bool(np.all(np.abs(w - w[0]) <= RUN_WEIGHT_RTOL * scale))
     runs = np.column_stack([first[long], ends[long], counts[first[long]]]).astype(np.int64)
     in_run = np.zeros(n, dtype=bool)
     for a0, a1, _ in runs:
@@ -129,7 +138,7 @@ def conduction_tables(start: np.ndarray, index: np.ndarray, weight: np.ndarray,
     pad = np.arange(width)[None, :] >= counts[rows][:, None]
     neighbours[pad] = np.broadcast_to(rows[:, None], neighbours.shape)[pad]
     return ConductionTables(runs=runs.reshape(-1, 3), run_offsets=np.ascontiguousarray(offsets[runs[:, 0]]),
-                            run_weights=np.ascontiguousarray(table_w.T), rows=rows,
+                            run_weights=np.ascontiguousarray(table_w[runs[:, 0]]), rows=rows,
                             neighbours=np.ascontiguousarray(neighbours), weights=table_w[rows].copy())
 
 
