@@ -160,9 +160,15 @@ def test_the_dam_break_runs_live_in_the_browser(lab, page, tmp_path):
     page.element("sphlab-control", "select")  # the controls are drawn
     page.type("time.t_end", "0.05")
     page.click("run-a")
+    # paused at once (before the run's process has made its first step): the first frame drawn is
+    # then certainly not the final state, however late the page draws (a short run on a loaded
+    # machine could end before the page drew its first frame, and the view would not change)
+    page.click("pause")
     wait_for(lambda: page.model("status-A", "text") and "drawn" in page.model("status-A", "text"), 120,
              "the first frame")
     first_view, first_curve = page.canvas_hash("view-A"), page.model("curve-A-0", "data.x.length")
+    assert "paused, t = 0.0000 s" in page.model("status-A", "text")
+    page.click("resume")
     shot = tmp_path / "lab-running.png"
     driver.save_screenshot(str(shot))  # the running dam break
     wait_for(lambda: page.model("results-A", "text"), 120, "the end of the run")
