@@ -164,8 +164,14 @@ def test_thread_chooser_keeps_the_faster_count_and_follows_the_load(monkeypatch)
     assert chooser.current == 1
     # below SERIAL_BELOW particles, or with SPHLAB_THREADS, only one count is ever tried
     assert _jit.ThreadChooser(_jit.SERIAL_BELOW // 2).candidates == [1]
+    # the heat scheme's own bound: the plate at np = 90 on one thread, at np = 250 timed
+    from sphlab.schemes.heat import HEAT_SERIAL_BELOW
+    assert HEAT_SERIAL_BELOW > 90 * 90
+    assert _jit.ThreadChooser(90 * 90, serial_below=HEAT_SERIAL_BELOW).candidates == [1]
+    assert _jit.ThreadChooser(250 * 250, serial_below=HEAT_SERIAL_BELOW).candidates == [2, 1]
     monkeypatch.setenv("SPHLAB_THREADS", "2")
     assert _jit.ThreadChooser(10).candidates == [2]
+    assert _jit.ThreadChooser(90 * 90, serial_below=HEAT_SERIAL_BELOW).candidates == [2]
 
 
 def _scaled(values, factor):

@@ -235,9 +235,10 @@ microseconds, and with fewer particles a second thread saves less than that (and
 busy core costs far more)."""
 
 
-def threads_for(n: int) -> int:
-    """Number of threads for loops over ``n`` particles (results do not depend on it)."""
-    return 1 if n < SERIAL_BELOW else numba.config.NUMBA_NUM_THREADS
+def threads_for(n: int, serial_below: int = SERIAL_BELOW) -> int:
+    """Number of threads for loops over ``n`` particles (results do not depend on it): one below
+    ``serial_below`` particles."""
+    return 1 if n < serial_below else numba.config.NUMBA_NUM_THREADS
 
 
 class ThreadChooser:
@@ -248,7 +249,7 @@ class ThreadChooser:
     longer than on one thread. Results do not depend on the thread count (the loops are in gather
     form), so the chooser may switch freely: it times a few calls with each count, keeps the
     faster (time per step), and tries the other one again every ``RETRY`` calls, so that a run
-    follows the machine's load. Below :data:`SERIAL_BELOW` particles, or with one thread
+    follows the machine's load. Below ``serial_below`` particles (:data:`SERIAL_BELOW`), or with one thread
     allowed, it never tries more than one. ``SPHLAB_THREADS=N`` in the environment fixes the
     count at N (at most Numba's ``NUMBA_NUM_THREADS``), whatever the size.
     """
@@ -256,8 +257,8 @@ class ThreadChooser:
     TRIALS = 2  # calls per candidate before choosing
     RETRY = 40  # calls between two tries of the other candidate
 
-    def __init__(self, n: int):
-        most = threads_for(n)
+    def __init__(self, n: int, serial_below: int = SERIAL_BELOW):
+        most = threads_for(n, serial_below)
         fixed = os.environ.get("SPHLAB_THREADS", "").strip()
         if fixed:
             try:

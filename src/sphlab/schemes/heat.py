@@ -8,12 +8,14 @@ flags and constants as plain numbers.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numba import literally
 
-from .._jit import call_with_literals, jit, prange
+from .._jit import ThreadChooser, call_with_literals, jit, prange
 from ..kernels import Kernel, kernel_dwdr
 from ..neighbours import neighbour_lists
 from ..particles import FLUID, Particles
@@ -82,6 +84,11 @@ def conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weight
 MIN_RUN = 8
 """Shortest run of particles with the same neighbour offsets summed as a run (shorter ones are
 gathered row by row; a run's set-up costs about what a few rows do)."""
+HEAT_SERIAL_BELOW = 20_000
+"""Real particles below which the heat loops run on one thread (three short parallel loops a
+step): the plate at np = 90 (8,100) stepped to steady state in 1.29-1.43 s on one thread and
+1.60-1.70 s on two; at np = 250 (62,500) a step took 290-305 us on two, 415-424 us on one.
+Above it the run's calls are timed with both counts (:class:`~sphlab._jit.ThreadChooser`)."""
 RUN_WEIGHT_RTOL = 1e-12
 """How far a run particle's own k_ab may lie from the run's (its first particle's), relative to
 the largest |k_ab|, for the run to be summed with one weight per offset. On a lattice the weights
@@ -233,6 +240,7 @@ class HeatConduction(Scheme):
                            self.kernel.code, self.start, self.index, self.weight)
         self.rate = np.zeros(n_real)
         self.tables = conduction_tables(self.start, self.index, self.weight)
+        self.threads = ThreadChooser(n_real, serial_below=HEAT_SERIAL_BELOW)
 
     def stable_dt(self) -> float:
         """Largest stable explicit-Euler step.
@@ -272,10 +280,15 @@ class HeatConduction(Scheme):
         return f"Likely cause: time.dt above the stability limit {self.stable_dt():.3g} s; use time.dt = \"auto\"."
 
     def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int):
+        threads = self.threads.pick()
+        numba.set_num_threads(threads)
+        tick = time.perf_counter()
         steps, t_new, max_rate, steady = advance_heat(
             particles.T, self.rate, *self.tables.arrays(),
             self.ghost, self.ghost_image, self.ghost_offset, self.ghost_scale,
             t, self.dt, t_stop, max_steps, self.steady_tol)
+        if self.threads.calls > 1:  # the first call loads (or compiles) the loops
+            self.threads.record(threads, time.perf_counter() - tick, steps)
         self.max_rate = float(max_rate)
         if steady:
             self.finished = True
