@@ -51,8 +51,8 @@ def conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weight
     offsets ``b - a = run_offsets[r, k]`` with the same weights ``run_weights[r, k]``,
     ``k < runs[r, 2]`` (the inside of a lattice stored row by row, where k_ab depends on the
     offset alone): their sums are taken for the whole run at once, one offset after the other,
-    reading ``T`` contiguously (vectorised; the plate's step at np = 90: 150-260 us -> 50-60 us
-    on one thread against one row's gather after the other). The other particles (``rows``:
+    reading ``T`` contiguously (vectorised; the plate at np = 90, one thread: a step 150-260 us
+    -> 75-90 us, this sum 57 us, against one row's gather after the other). The other particles (``rows``:
     near the walls) are gathered through the padded tables ``neighbours``/``weights``: row i
     lists particle rows[i]'s neighbours and k_ab, padded to the table's width with a itself and
     k = 0 (terms of +0.0: the sum and its bits are those of the neighbours alone)."""
