@@ -260,6 +260,7 @@ class HeatConduction(Scheme):
         self.finished = False  # set when steady state is reached
         self.t_steady: float | None = None
         self.max_rate = float("inf")  # the largest |dT/dt| of the latest call
+        self.threads: ThreadChooser | None = None  # the calls' thread count (made by prepare)
 
     def checkpoint_state(self) -> dict:
         return {"dt": self.dt, "max_rate": self.max_rate, "finished": self.finished, "t_steady": self.t_steady}
