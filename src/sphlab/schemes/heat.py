@@ -52,10 +52,10 @@ def conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weight
     ``k < runs[r, 2]`` (the inside of a lattice stored row by row, where k_ab depends on the
     offset alone): their sums are taken for the whole run at once, one offset after the other,
     reading ``T`` contiguously (vectorised; the plate at np = 90, one thread: a step 150-260 us
-    -> 75-90 us, this sum 57 us, against one row's gather after the other). The other particles (``rows``:
-    near the walls) are gathered through the padded tables ``neighbours``/``weights``: row i
-    lists particle rows[i]'s neighbours and k_ab, padded to the table's width with a itself and
-    k = 0 (terms of +0.0: the sum and its bits are those of the neighbours alone)."""
+    -> 75-90 us, this sum 57 us, against one row's gather after the other). The other particles
+    (``rows``: near the walls) are gathered through the padded tables ``neighbours``/``weights``:
+    row i lists particle rows[i]'s neighbours and k_ab, padded to the table's width with a itself
+    and k = 0 (terms of +0.0: the sum and its bits are those of the neighbours alone)."""
     for r in prange(runs.shape[0]):
         a0 = runs[r, 0]
         a1 = runs[r, 1]
