@@ -176,3 +176,35 @@ def test_plate_transient_follows_the_transient_series(plate_transients):
             assert checks and all(c.passed for c in checks), checks
     assert errors_eff[40] < errors_eff[20] / 2 ** 1.5, (errors_eff, factor)
     assert errors_eff[40] < errors[40], (errors_eff, errors)
+
+
+def test_the_heat_scheme_times_both_thread_counts_above_its_bound_with_the_same_bits(monkeypatch):
+    """Above HEAT_SERIAL_BELOW real particles the heat scheme times its calls on two threads and
+    on one (ThreadChooser) and keeps switching; the temperatures must be those of a run on one
+    thread bit for bit (every sum is a gather, made by one thread). The bound is lowered here so
+    that a small plate takes that path."""
+    import numba
+    from sphlab.schemes import heat
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one thread only on this machine")
+
+    def temperatures(fixed):
+        if fixed:
+            monkeypatch.setenv("SPHLAB_THREADS", fixed)
+        else:
+            monkeypatch.delenv("SPHLAB_THREADS", raising=False)
+        case = sphlab.load_case("plate", overrides={"geometry.np": 24})
+        scheme, particles = case.scheme, case.particles
+        scheme.prepare(particles)
+        scheme.set_dt(None)
+        t = 0.0
+        for _ in range(4 * heat.ThreadChooser.TRIALS + 2):
+            _, t = scheme.advance(particles, t, 1.0, 25)
+        return particles.T.copy(), scheme.threads
+
+    monkeypatch.setattr(heat, "HEAT_SERIAL_BELOW", 0)
+    switching, chooser = temperatures(None)
+    assert set(chooser.candidates) == {1, numba.config.NUMBA_NUM_THREADS}
+    assert all(len(chooser.per_step[k]) == chooser.TRIALS for k in chooser.candidates)  # both timed
+    one_thread, _ = temperatures("1")
+    np.testing.assert_array_equal(switching, one_thread)
