@@ -249,9 +249,9 @@ class ThreadChooser:
     longer than on one thread. Results do not depend on the thread count (the loops are in gather
     form), so the chooser may switch freely: it times a few calls with each count, keeps the
     faster (time per step), and tries the other one again every ``RETRY`` calls, so that a run
-    follows the machine's load. Below ``serial_below`` particles (:data:`SERIAL_BELOW`), or with one thread
-    allowed, it never tries more than one. ``SPHLAB_THREADS=N`` in the environment fixes the
-    count at N (at most Numba's ``NUMBA_NUM_THREADS``), whatever the size.
+    follows the machine's load. Below ``serial_below`` particles (:data:`SERIAL_BELOW`), or
+    with one thread allowed, it never tries more than one. ``SPHLAB_THREADS=N`` in the
+    environment fixes the count at N (at most Numba's ``NUMBA_NUM_THREADS``), whatever the size.
     """
 
     TRIALS = 2  # calls per candidate before choosing

@@ -108,6 +108,7 @@ class ConductionTables:
     weights: np.ndarray  # (len(rows), width): their k_ab, padded with 0
 
     def arrays(self) -> tuple:
+        """The tables in :func:`conduction_rates`' argument order."""
         return (self.runs, self.run_offsets, self.run_weights, self.rows, self.neighbours, self.weights)
 
 
