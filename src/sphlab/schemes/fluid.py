@@ -67,13 +67,17 @@ def neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, only_kind,
     xa1 = x[a, 1]
     for dj in range(-REACH, REACH + 1):
         lo, hi = block_row(cell_start, cell[a], nx, dj)
-        for b in range(lo, hi):
-            rx = xa0 - x[b, 0]
-            ry = xa1 - x[b, 1]
+        # the row as slices, read from index 0 up: Numba then emits no negative-index wraparound
+        # per load (as it must for x[b] with b = lo .. hi - 1), which halved this loop's time
+        x_row = x[lo:hi]
+        kind_row = kind[lo:hi]
+        for k in range(hi - lo):
+            rx = xa0 - x_row[k, 0]
+            ry = xa1 - x_row[k, 1]
             r2 = rx * rx + ry * ry
             keep = (r2 < support2) & ((r2 != 0.0) | with_self)
-            keep = keep & ((only_kind < 0) | (kind[b] == only_kind)) & (kind[b] != skip_kind)
-            near[count] = b
+            keep = keep & ((only_kind < 0) | (kind_row[k] == only_kind)) & (kind_row[k] != skip_kind)
+            near[count] = lo + k
             count += 1 if keep else 0
     return count
 
@@ -87,7 +91,7 @@ def near_buffer(near, most_in_cell, n):
     need = min((2 * REACH + 1) * (2 * REACH + 1) * most_in_cell[0], n)
     if need <= near.shape[1]:
         return near
-    return np.empty((near.shape[0], need), np.int64)
+    return np.empty((near.shape[0], need), np.uint64)
 
 
 class FluidParams(NamedTuple):
@@ -197,7 +201,8 @@ class Work(NamedTuple):
     rho_cspm: np.ndarray  # CSPM density (fluid)
     cspm_inv: np.ndarray  # (n, 4) inverse CSPM moment matrix (fluid)
     identity: np.ndarray  # 0, 1, ..., n - 1: the particles' own order
-    near: np.ndarray  # (threads, width) neighbour lists of the pair loops, one row per thread
+    near: np.ndarray  # (threads, width) neighbour lists of the pair loops, one row per thread; unsigned,
+    # so that the loads through them need no negative-index wraparound
     most_in_cell: np.ndarray  # (1,) the most particles in one cell (bounds a block's candidates)
 
 
@@ -251,7 +256,7 @@ def work_arrays(n: int, ncell: int) -> Work:
     return Work(np.zeros(n, np.int64), np.zeros(ncell + 2, per_cell), np.zeros(ncell + 2, per_cell),
                 np.zeros(ncell + 1, per_cell), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
                 np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n), np.zeros((n, 4)),
-                np.arange(n, dtype=np.int64), np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH), np.int64),
+                np.arange(n, dtype=np.int64), np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH), np.uint64),
                 np.zeros(1, np.int64))
 
 
