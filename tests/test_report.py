@@ -81,6 +81,35 @@ def test_animation_frames_paint_each_fluid_particle_in_its_colour_where_it_is(ru
     assert differ[painter.height - y1:painter.height - y0, x0:x1].sum() == differ.sum()  # ... inside the axes
 
 
+def test_a_painted_particle_is_a_disc_one_spacing_across(run_dir):
+    """One fluid particle alone paints a disc 0.95 particle spacings across (the spacing in pixels
+    measured here through the axes' own scale): the square of side ceil(0.95 dx) up to 3 pixels,
+    the pixels within half a side of its centre beyond that. Checked at the frames' 72 dpi and at
+    the 120 dpi of the figures (this coarse run's spacing is 9 and 15 pixels there)."""
+    import math
+    import numpy as np
+    from sphlab.io.snapshots import read_snapshot
+    from sphlab.particles import FLUID
+    params, summary = run_folder.load_run(run_dir)
+    snaps, _ = run_folder.snapshot_times(run_dir)
+    t, _, fields = read_snapshot(snaps[-1])
+    fluid = fields["kind"] == FLUID
+    lone = fields["x"][fluid][:1]
+    dx = summary["info"]["dx"]
+    for dpi in (72, 120):
+        painter = animation.particle_panel(dict(params, case="dambreak"), summary, fields, "speed", (0.0, 1.0),
+                                           dpi=dpi, title="t")
+        x0, y0 = painter.to_pixels.transform([[0.0, 0.0]])[0]
+        x1, _ = painter.to_pixels.transform([[1.0, 0.0]])[0]
+        side = math.ceil(0.95 * dx * abs(x1 - x0))
+        frame = painter.paint(lone, np.array([1.0]), "t")
+        empty = painter.paint(lone[:0], np.zeros(0), "t")
+        painted = (frame != empty).any(axis=-1)
+        rows, cols = np.nonzero(painted)
+        assert side >= 2 and np.ptp(rows) + 1 == side and np.ptp(cols) + 1 == side, (dpi, side, np.ptp(rows), np.ptp(cols))
+        assert painted.sum() == len(painter.stamp) == (side * side if side <= 3 else painted.sum())
+
+
 @pytest.fixture()
 def copy_dir(run_dir, tmp_path) -> Path:
     """A copy of the tiny run to change (the module's run stays as the run left it)."""

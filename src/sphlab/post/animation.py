@@ -96,29 +96,8 @@ class FrameRecorder:
         self._painter: FramePainter | None = None
 
     def _setup(self, t: float, fields: dict) -> None:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-        name = self.field
-        fluid0 = fields["kind"] == FLUID
-        dx = spacing(self.summary, fields["x"][fluid0])
-        xlim, ylim = frame_limits(self.params, self.case, fields["x"], dx)
-        aspect = (ylim[1] - ylim[0]) / max(xlim[1] - xlim[0], 1e-30)
-        width = 7.0
-        fig = Figure(figsize=(width, float(np.clip(width * aspect * 0.85 + 0.9, 2.4, 7.0))), dpi=self.dpi,
-                     layout="constrained")
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
-        ax.set_xlim(*xlim)
-        ax.set_ylim(*ylim)
-        cmap = "inferno" if name == "T" else "plasma" if name == "speed" else "viridis"
-        sc = scatter_particles(ax, fields, name, field_label(name), cmap=cmap, vmin=self.limits[0],
-                               vmax=self.limits[1], dx=dx, marker=presentation(self.case).marker)
-        title = ax.set_title(self._title_text(t))
-        colour = title.get_color()
-        sc.set_visible(False)  # painted by the painter, over the background drawn here
-        title.set_color("none")  # (a title with no colour keeps its room in the layout)
-        fig.canvas.draw()  # the layout and the background, once
-        self._painter = FramePainter(fig, ax, sc, title, dx, colour)
+        self._painter = particle_panel(self.params, self.summary, fields, self.field, self.limits, dpi=self.dpi,
+                                       title=self._title_text(t))
 
     def _title_text(self, t: float) -> str:
         return f"{self.case}: {field_label(self.field)}, t = {t:.3f} s"
@@ -149,6 +128,38 @@ class FrameRecorder:
         return path
 
 
+def particle_panel(params: dict, summary: dict, fields: dict, field: str, limits: tuple[float, float], *,
+                   dpi: int, title: str, figsize: tuple[float, float] | None = None) -> "FramePainter":
+    """The painter of one picture of the particles coloured by ``field`` on the colour scale
+    ``limits``: Matplotlib draws, once, the axes of the case's frame with the walls of the
+    snapshot ``fields`` (they do not move), the colour bar and the title's place (``title``, the
+    longest a frame will show); :meth:`FramePainter.paint` then paints each state. ``figsize``
+    (inches): default 7 inches wide, as high as the frame's aspect asks."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    case = params.get("case", "")
+    fluid0 = fields["kind"] == FLUID
+    dx = spacing(summary, fields["x"][fluid0])
+    xlim, ylim = frame_limits(params, case, fields["x"], dx)
+    if figsize is None:
+        aspect = (ylim[1] - ylim[0]) / max(xlim[1] - xlim[0], 1e-30)
+        figsize = (7.0, float(np.clip(7.0 * aspect * 0.85 + 0.9, 2.4, 7.0)))
+    fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    cmap = "inferno" if field == "T" else "plasma" if field == "speed" else "viridis"
+    sc = scatter_particles(ax, fields, field, field_label(field), cmap=cmap, vmin=limits[0], vmax=limits[1], dx=dx,
+                           marker=presentation(case).marker)
+    title_artist = ax.set_title(title)
+    colour = title_artist.get_color()
+    sc.set_visible(False)  # painted by the painter, over the background drawn here
+    title_artist.set_color("none")  # (a title with no colour keeps its room in the layout)
+    fig.canvas.draw()  # the layout and the background, once
+    return FramePainter(fig, ax, sc, title_artist, dx, colour)
+
+
 class FramePainter:
     """The pixels of one frame: the background of a figure drawn once (axes, walls, colour bar),
     the fluid particles painted over it as discs one particle spacing across, clipped to the
@@ -164,8 +175,8 @@ class FramePainter:
         self.to_pixels = ax.transData.frozen()  # data -> display (origin at the bottom left)
         box = ax.bbox
         self.clip = (int(np.ceil(box.x0)), int(np.floor(box.x1)), int(np.ceil(box.y0)), int(np.floor(box.y1)))
-        per_m = abs(self.to_pixels.transform([[dx, 0.0]])[0, 0] - self.to_pixels.transform([[0.0, 0.0]])[0, 0])
-        self.shift, self.stamp = disc_offsets(0.95 * dx * per_m)
+        dx_pixels = abs(self.to_pixels.transform([[dx, 0.0]])[0, 0] - self.to_pixels.transform([[0.0, 0.0]])[0, 0])
+        self.shift, self.stamp = disc_offsets(0.95 * dx_pixels)
         self.norm = sc.norm
         self.table = (np.asarray(sc.cmap(np.linspace(0.0, 1.0, 256)))[:, :3] * 255.0 + 0.5).astype(np.uint8)
         renderer = fig.canvas.get_renderer()

@@ -60,6 +60,15 @@ def save_png(fig, path: Path, dpi: int = DPI) -> Path:
     return path
 
 
+def save_pixels(pixels: np.ndarray, path: Path) -> Path:
+    """Write an RGB array (rows from the top) as PNG, zlib level 1 as :func:`save_png`."""
+    from PIL import Image
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        Image.fromarray(np.ascontiguousarray(pixels)).save(tmp, format="PNG", compress_level=1)
+    return path
+
+
 def nearest_snapshot(run_dir: Path, time: float | None):
     snaps, times = snapshot_times(run_dir)
     if not snaps:

@@ -15,8 +15,8 @@ from ...post.presentation import Presentation
 from ...reference import martin_moyce
 
 CAPTIONS = {
-    "fields.png": "Particles coloured by pressure (left) and speed (right) at t = 0.1, 0.2 and 0.3 s; wall "
-                  "particles in grey.",
+    "fields.png": "Particles coloured by pressure (left) and speed (right) at t = 0.1, 0.2 and 0.3 s, one colour "
+                  "scale per column; wall particles in grey.",
     "front_height.png": "Left: surge front Z = x/a against T = n t √(g/a). Right: residual column height "
                         "H = η/(n² a) at the left wall against τ = t √(g/a). Circles: Martin & Moyce (1952).",
 }
@@ -24,7 +24,8 @@ CAPTIONS = {
 
 def figures(run_dir: Path) -> list[Path]:
     """Pressure and speed at t = 0.1, 0.2, 0.3 s; front Z(T) and height H(tau) against Martin & Moyce."""
-    from ...post.plotting import frame_limits, plt, save_png, scatter_particles, spacing  # matplotlib: only when figures are drawn
+    from ...post.animation import particle_panel
+    from ...post.plotting import DPI, field_values, plt, save_pixels, save_png  # matplotlib: only when figures are drawn
 
     run_dir = Path(run_dir)
     params, summary = load_run(run_dir)
@@ -32,23 +33,25 @@ def figures(run_dir: Path) -> list[Path]:
     snaps, times = snapshot_times(run_dir)
     out = []
     wanted = [t for t in (0.1, 0.2, 0.3) if len(times) and t <= times[-1] + 1e-9] or [float(times[-1])]
-    fig, axes = plt.subplots(len(wanted), 2, figsize=(15, 2.7 * len(wanted) + 0.6), squeeze=False,
-                             layout="constrained")
-    for row, tw in enumerate(wanted):
-        k = int(np.argmin(np.abs(times - tw)))
-        t, _, fields = read_snapshot(snaps[k])
+    rows = [read_snapshot(snaps[int(np.argmin(np.abs(times - tw)))]) for tw in wanted]
+    # one colour scale per column, so that the rows compare: each panel is painted from the arrays
+    # into a background Matplotlib draws once per column (post.animation.particle_panel), 0.4 s
+    # for the figure instead of 1.1-1.3 s for six panels of Matplotlib scatters
+    fluid_values = [(f["kind"] == FLUID, f) for _, _, f in rows]
+    pmax = max(float(np.percentile(f["p"][fl], 99)) if fl.any() else 0.0 for fl, f in fluid_values) or 1.0
+    vmax = max(float(field_values(f, "speed")[fl].max()) if fl.any() else 0.0 for fl, f in fluid_values) or 1.0
+    columns = [("p", "pressure", (0.0, pmax)), ("speed", "speed", (0.0, vmax))]
+    first = rows[0][2]
+    painters = [particle_panel(dict(params, case="dambreak"), summary, first, name, limits, dpi=DPI,
+                               figsize=(7.5, 2.9), title=f"{word}, t = {rows[0][0]:.3g} s")
+                for name, word, limits in columns]
+    picture = []
+    for t, _, fields in rows:
         fluid = fields["kind"] == FLUID
-        dx = spacing(summary, fields["x"][fluid])
-        xlim, ylim = frame_limits(params, "dambreak", fields["x"], dx)
-        pmax = float(np.percentile(fields["p"][fluid], 99)) or 1.0
-        for col, (name, label, cmap, lim) in enumerate(
-                [("p", "p (Pa)", "viridis", (0.0, pmax)), ("speed", "|v| (m/s)", "plasma", (None, None))]):
-            ax = axes[row, col]
-            ax.set_xlim(*xlim)
-            ax.set_ylim(*ylim)
-            scatter_particles(ax, fields, name, label, cmap=cmap, vmin=lim[0], vmax=lim[1], dx=dx)
-            ax.set_title(f"{'pressure' if name == 'p' else 'speed'}, t = {t:.3g} s")
-    out.append(save_png(fig, run_dir / "plots" / "fields.png"))
+        picture.append(np.concatenate([painter.paint(fields["x"][fluid], field_values(fields, name)[fluid],
+                                                     f"{word}, t = {t:.3g} s")
+                                       for painter, (name, word, _) in zip(painters, columns)], axis=1))
+    out.append(save_pixels(np.concatenate(picture, axis=0), run_dir / "plots" / "fields.png"))
 
     a = info.get("column_width", params["geometry.column_width"])
     n2 = info.get("n2", params["geometry.column_height"] / params["geometry.column_width"])
