@@ -52,7 +52,7 @@ def drift_kick(x, v, rho, e, x_start, v_start, rho_start, e_start, acc, drho, de
     paper's explicit Euler (section 3.4) with use_new_v False, symplectic Euler (kick then drift;
     Leimkuhler & Reich 2004) with use_new_v True, and the predictor of Monaghan (2005)."""
     for i in prange(n_fluid):
-        a = fluid[i]
+        a = np.uint64(fluid[i])  # never negative: the loads need no wraparound
         v[a, 0] = v_start[a, 0] + dt_v * acc[a, 0]
         v[a, 1] = v_start[a, 1] + dt_v * acc[a, 1]
         if use_new_v:
@@ -70,7 +70,7 @@ def symplectic_corrector(x, v, rho, e, x_start, v_start, rho_start, e_start, acc
     """Corrector of the symplectic position-Verlet scheme (Monaghan 2005; DualSPHysics):
     v = v_start + dt a, x = x_start + dt (v_start + v)/2, rho = rho_start (2 - eps)/(2 + eps), eps = -drho/rho dt."""
     for i in prange(n_fluid):
-        a = fluid[i]
+        a = np.uint64(fluid[i])  # never negative: the loads need no wraparound
         v[a, 0] = v_start[a, 0] + dt * acc[a, 0]
         v[a, 1] = v_start[a, 1] + dt * acc[a, 1]
         x[a, 0] = x_start[a, 0] + 0.5 * dt * (v_start[a, 0] + v[a, 0])

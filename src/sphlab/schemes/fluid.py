@@ -351,20 +351,36 @@ def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell
 def gather_state(perm, cell_of, x, v, rho, e, p, m, x_start, v_start, rho_start, e_start, acc, drho, de, kind, index,
                  free_surface, to_x, to_v, to_rho, to_e, to_p, to_m, to_x_start, to_v_start, to_rho_start, to_e_start, to_acc,
                  to_drho, to_de, to_kind, to_index, to_free_surface, to_cell, p_rho2, volume, prm, clamp,
-                 reset_walls):
+                 reset_walls, with_rates):
     """Permute the state into cell order (``d*`` = ``src[perm]``), with the equation of state
     (paper eq. 19) of the fluid on the way, the provisional Adami wall state (p = 0, the wall
     pressure with no fluid near: :func:`wall_pressure_pass` sets the others) and the
     per-particle factors p / rho^2 and m / rho of the pair sums. ``reset_walls`` False keeps the
-    wall state as it is (for the fluid sums alone)."""
+    wall state as it is (for the fluid sums alone). ``with_rates`` False: the rates are not
+    carried (an evaluation follows and sets the fluid's; every other particle's are zero).
+
+    Two dimensions written out, and the source row taken unsigned (it is never negative): the
+    loads then need no negative-index wraparound (0.68 -> 0.43 of the time of the plain loop)."""
     for k in prange(perm.shape[0]):
-        a = perm[k]
-        for d in range(x.shape[1]):
-            to_x[k, d] = x[a, d]
-            to_v[k, d] = v[a, d]
-            to_x_start[k, d] = x_start[a, d]
-            to_v_start[k, d] = v_start[a, d]
-            to_acc[k, d] = acc[a, d]
+        a = np.uint64(perm[k])
+        to_x[k, 0] = x[a, 0]
+        to_x[k, 1] = x[a, 1]
+        to_v[k, 0] = v[a, 0]
+        to_v[k, 1] = v[a, 1]
+        to_x_start[k, 0] = x_start[a, 0]
+        to_x_start[k, 1] = x_start[a, 1]
+        to_v_start[k, 0] = v_start[a, 0]
+        to_v_start[k, 1] = v_start[a, 1]
+        if with_rates:
+            to_acc[k, 0] = acc[a, 0]
+            to_acc[k, 1] = acc[a, 1]
+            to_drho[k] = drho[a]
+            to_de[k] = de[a]
+        else:
+            to_acc[k, 0] = 0.0
+            to_acc[k, 1] = 0.0
+            to_drho[k] = 0.0
+            to_de[k] = 0.0
         rho_k = rho[a]
         p_k = p[a]
         ka = kind[a]
@@ -381,8 +397,6 @@ def gather_state(perm, cell_of, x, v, rho, e, p, m, x_start, v_start, rho_start,
         to_m[k] = m[a]
         to_rho_start[k] = rho_start[a]
         to_e_start[k] = e_start[a]
-        to_drho[k] = drho[a]
-        to_de[k] = de[a]
         to_kind[k] = ka
         to_index[k] = index[a]
         to_free_surface[k] = free_surface[a]
@@ -626,7 +640,8 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
 @jit()
 def sort_into(src, dst, w, grid, prm, reset_walls=True):
     """Sort the state ``src`` into ``dst`` by (cell, index), with the equation of state and the
-    per-particle factors; returns the lengths of the fluid and wall lists."""
+    per-particle factors, but not the rates (the evaluation that follows every such sort sets
+    them); returns the lengths of the fluid and wall lists."""
     adami = prm.wall_model == WALL_ADAMI
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     n_fluid, n_wall, nx = sort_by_cell(src.x, src.kind, src.index, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
@@ -636,7 +651,7 @@ def sort_into(src, dst, w, grid, prm, reset_walls=True):
                  src.e_start, src.acc, src.drho, src.de, src.kind, src.index, src.free_surface,
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
                  dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
-                 clamp, reset_walls)
+                 clamp, reset_walls, False)
     return n_fluid, n_wall, nx
 
 
@@ -672,7 +687,7 @@ def sort_particles_into(own, dst, w, grid, prm, reset_walls=True):
                  own.drho, own.de, own.kind, w.identity, own.free_surface,
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
                  dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
-                 clamp, reset_walls)
+                 clamp, reset_walls, True)
     return n_fluid, n_wall, nx
 
 
@@ -708,10 +723,11 @@ def store(s, w, own, prm):
 def copy_start_of_step(x, v, rho, e, x_start, v_start, rho_start, e_start, fluid_list, n_fluid):
     """x_start, v_start, rho_start, e_start = the state at the start of the step (fluid particles)."""
     for i in prange(n_fluid):
-        a = fluid_list[i]
-        for d in range(x.shape[1]):
-            x_start[a, d] = x[a, d]
-            v_start[a, d] = v[a, d]
+        a = np.uint64(fluid_list[i])  # (unsigned: no wraparound, as in gather_state)
+        x_start[a, 0] = x[a, 0]
+        x_start[a, 1] = x[a, 1]
+        v_start[a, 0] = v[a, 0]
+        v_start[a, 1] = v[a, 1]
         rho_start[a] = rho[a]
         e_start[a] = e[a]
 
