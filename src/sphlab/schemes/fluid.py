@@ -204,6 +204,7 @@ class Work(NamedTuple):
     near: np.ndarray  # (threads, width) neighbour lists of the pair loops, one row per thread; unsigned,
     # so that the loads through them need no negative-index wraparound
     most_in_cell: np.ndarray  # (1,) the most particles in one cell (bounds a block's candidates)
+    grid_cell: np.ndarray  # (n, 2) column and row of each particle's cell in the whole grid, before the sort
 
 
 class ParticleArrays(NamedTuple):
@@ -257,17 +258,29 @@ def work_arrays(n: int, ncell: int) -> Work:
                 np.zeros(ncell + 1, per_cell), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
                 np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n), np.zeros((n, 4)),
                 np.arange(n, dtype=np.int64), np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH), np.uint64),
-                np.zeros(1, np.int64))
+                np.zeros(1, np.int64), np.zeros((n, 2), np.int32))
+
+
+@jit(parallel=True)
+def grid_cells(x, origin, cell_size, nx, ny, grid_cell):
+    """Column and row of the cell of each particle in the whole grid (:func:`cell_coords`), in
+    parallel: the floating-point part of the sort, done once per particle (computing it twice,
+    serially, was a third of the sort)."""
+    for a in prange(x.shape[0]):
+        i, j = cell_coords(x[a, 0], x[a, 1], origin, cell_size, nx, ny)
+        grid_cell[a, 0] = i
+        grid_cell[a, 1] = j
 
 
 @jit()
 def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell_start, fluid_start, fill,
-                 perm, fluid_list, wall_list, most_in_cell):
+                 perm, fluid_list, wall_list, most_in_cell, grid_cell):
     """Counting sort of the particles into the cells of the fluid's window, in the stable
     (cell, index) order whatever the order they come in: ``perm[k]`` is the particle that goes to
     position k. Also lists the fluid particles and the dummy particles that have fluid in their
     block of cells (the others see no fluid: their Adami pressure is zero, and they are skipped).
-    Returns the two list lengths and the window's width in cells.
+    Returns the two list lengths and the window's width in cells. ``grid_cell``: room for each
+    particle's cell in the whole grid (:func:`grid_cells`).
 
     The window is the part of the grid (``nx`` by ``ny`` cells) that the fluid's cells span, with
     2 REACH cells more on each side (clamped to the grid): every neighbour of a fluid particle,
@@ -276,17 +289,17 @@ def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell
     walked, and the sort touches the window's cells only, not the whole grid's. Within the window
     the order is the grid's row-major (row, column, index) order, whatever the window's size."""
     n = x.shape[0]
+    grid_cells(x, origin, cell_size, nx, ny, grid_cell)
     i0 = nx
     i1 = -1
     j0 = ny
     j1 = -1
     for a in range(n):
         if kind[a] == FLUID:
-            i, j = cell_coords(x[a, 0], x[a, 1], origin, cell_size, nx, ny)
-            i0 = min(i0, i)
-            i1 = max(i1, i)
-            j0 = min(j0, j)
-            j1 = max(j1, j)
+            i0 = min(i0, grid_cell[a, 0])
+            i1 = max(i1, grid_cell[a, 0])
+            j0 = min(j0, grid_cell[a, 1])
+            j1 = max(j1, grid_cell[a, 1])
     if i1 < 0:  # no fluid: the whole grid
         i0, i1, j0, j1 = 0, nx - 1, 0, ny - 1
     else:
@@ -300,7 +313,8 @@ def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell
     cell_start[:beyond + 2] = 0
     fluid_start[:beyond + 2] = 0
     for a in range(n):
-        i, j = cell_coords(x[a, 0], x[a, 1], origin, cell_size, nx, ny)
+        i = grid_cell[a, 0]
+        j = grid_cell[a, 1]
         c = (j - j0) * wnx + (i - i0) if i0 <= i <= i1 and j0 <= j <= j1 else beyond
         cell_of[a] = c
         cell_start[c + 1] += 1
@@ -646,7 +660,7 @@ def sort_into(src, dst, w, grid, prm, reset_walls=True):
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     n_fluid, n_wall, nx = sort_by_cell(src.x, src.kind, src.index, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
                                    w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
-                                   w.most_in_cell)
+                                   w.most_in_cell, w.grid_cell)
     gather_state(w.perm, w.cell_of, src.x, src.v, src.rho, src.e, src.p, src.m, src.x_start, src.v_start, src.rho_start,
                  src.e_start, src.acc, src.drho, src.de, src.kind, src.index, src.free_surface,
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
@@ -682,7 +696,7 @@ def sort_particles_into(own, dst, w, grid, prm, reset_walls=True):
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     n_fluid, n_wall, nx = sort_by_cell(own.x, own.kind, w.identity, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
                                    w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
-                                   w.most_in_cell)
+                                   w.most_in_cell, w.grid_cell)
     gather_state(w.perm, w.cell_of, own.x, own.v, own.rho, own.e, own.p, own.m, own.x, own.v, own.rho, own.e, own.acc,
                  own.drho, own.de, own.kind, w.identity, own.free_surface,
                  dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
