@@ -56,12 +56,11 @@ class State:
         self.x, self.v, self.rho, self.e = x.copy(), v.copy(), rho.copy(), e.copy()
         self.fluid = np.arange(len(x))  # the updates visit the particles listed here
         self.acc = None
+        # the start of each step: drift_kick keeps it (no copy here, so a drift_kick that did not would fail)
+        self.x0, self.v0, self.rho0, self.e0 = (np.zeros_like(a) for a in (x, v, rho, e))
 
     def rates(self):
         self.acc, self.drho, self.de = oscillator_rates(self.x, self.v, self.rho)
-
-    def save(self):
-        self.x0, self.v0, self.rho0, self.e0 = self.x.copy(), self.v.copy(), self.rho.copy(), self.e.copy()
 
     def args(self):
         return (self.x, self.v, self.rho, self.e, self.x0, self.v0, self.rho0, self.e0,
@@ -69,17 +68,17 @@ class State:
 
 
 def step_euler(s: State, dt: float) -> None:
-    s.rates(); s.save()
+    s.rates()
     drift_kick(*s.args(), dt, dt, False)
 
 
 def step_symplectic_euler(s: State, dt: float) -> None:
-    s.rates(); s.save()
+    s.rates()
     drift_kick(*s.args(), dt, dt, True)
 
 
 def step_symplectic(s: State, dt: float) -> None:
-    s.rates(); s.save()
+    s.rates()
     drift_kick(*s.args(), 0.5 * dt, 0.5 * dt, False)  # predictor to t + dt/2
     s.rates()  # rates at the half step
     symplectic_corrector(*s.args(), dt)
@@ -88,7 +87,6 @@ def step_symplectic(s: State, dt: float) -> None:
 def step_predictor_corrector(s: State, dt: float) -> None:
     if s.acc is None:
         s.rates()  # the first step starts from the rates at the initial state
-    s.save()
     drift_kick(*s.args(), 0.5 * dt, 0.5 * dt, False)  # predictor with the previous step's mid-step rates
     s.rates()  # rates at the half step, reused by the next predictor
     symplectic_corrector(*s.args(), dt)

@@ -733,19 +733,6 @@ def store(s, w, own, prm):
                 prm)
 
 
-@jit(parallel=True)
-def copy_start_of_step(x, v, rho, e, x_start, v_start, rho_start, e_start, fluid_list, n_fluid):
-    """x_start, v_start, rho_start, e_start = the state at the start of the step (fluid particles)."""
-    for i in prange(n_fluid):
-        a = np.uint64(fluid_list[i])  # (unsigned: no wraparound, as in gather_state)
-        x_start[a, 0] = x[a, 0]
-        x_start[a, 1] = x[a, 1]
-        v_start[a, 0] = v[a, 0]
-        v_start[a, 1] = v[a, 1]
-        rho_start[a] = rho[a]
-        e_start[a] = e[a]
-
-
 @jit()
 def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span):
     """Advance the particles ``own`` (:class:`ParticleArrays`) by the steps ``span`` asks for
@@ -780,7 +767,6 @@ def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span):
             dt = stable_step(s.v, s.acc, s.kind, prm, prm.mu)
         dt = min(dt, t_stop - t)
         dt_min = min(dt_min, dt)
-        copy_start_of_step(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, w.fluid_list, n_fluid)
         if prm.integrator == 0:  # forward Euler: x += dt v^n, v += dt a^n
             drift_kick(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, s.acc, s.drho, s.de, w.fluid_list,
                        n_fluid, dt, dt, False)
