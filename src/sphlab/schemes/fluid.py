@@ -237,13 +237,15 @@ class GridShape(NamedTuple):
 class Span(NamedTuple):
     """What one compiled call is asked for: from ``t0`` up to ``max_steps`` steps or to ``t_stop``
     (s), with the step ``dt_fixed`` (0: the CFL step); ``rates_ready``: the latest rates are those
-    of the state (the predictor-corrector reuses them)."""
+    of the state (the predictor-corrector reuses them); ``moments_only``: no step, the free-surface
+    indicator and flags of the state as it is (a snapshot's fields, :func:`free_surface_of`)."""
 
     t0: float
     t_stop: float
     max_steps: int
     dt_fixed: float
     rates_ready: bool
+    moments_only: bool = False
 
 
 SPARE_CELLS = 2**20  # cells of the fluid's grid beyond 16 per particle (CellGrid.for_box)
@@ -541,6 +543,19 @@ def apply_fluid_moments(x, rho, rho_start, p, m, free_surface, div_r, rho_cspm, 
         volume[a] = m[a] / rho[a]
 
 
+@jit(parallel=True)
+def free_surface_of(x, kind, index, div_r, planes, prm, free_surface_out, div_r_out):
+    """The free-surface flags of the sorted state (div r below the threshold, Lee et al. 2008;
+    never within a support radius of a collision plane, as in :func:`apply_fluid_moments`) and
+    div r itself, written in the particles' order (``index``); zero for the other particles."""
+    for k in prange(x.shape[0]):
+        a = index[k]
+        fluid = kind[k] == FLUID
+        div_r_out[a] = div_r[k] if fluid else 0.0
+        fs = fluid and div_r[k] < prm.free_surface_threshold and not near_planes(x, k, planes, prm.support_radius)
+        free_surface_out[a] = 1 if fs else 0
+
+
 @jit(inline=True)
 def rate_sums(row, count, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, terms, prm, hydro_factor, acc0, acc1,
               use_cspm):
@@ -753,7 +768,13 @@ def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span):
     max_steps = span.max_steps
     dt = span.dt_fixed
     dt_min = np.inf
-    n_fluid, n_wall, nx = sort_particles_into(own, s, w, grid, prm)
+    n_fluid, n_wall, nx = sort_particles_into(own, s, w, grid, prm, not span.moments_only)
+    if span.moments_only:  # no step: the fluid sums of the state as it is, for a snapshot's fields
+        near = near_buffer(w.near, w.most_in_cell, s.x.shape[0])
+        fluid_moments_pass(s.x, w.volume, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
+                           n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
+        free_surface_of(s.x, s.kind, s.index, w.div_r, planes, prm, own.free_surface, own.div_r)
+        return steps, t, dt, dt_min
     one_stage = prm.integrator <= 1
     if prm.integrator == 3 and not span.rates_ready and steps < max_steps and t_stop - t > 1e-12:
         evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)  # rates at the initial state
@@ -954,7 +975,7 @@ class WeaklyCompressible(Scheme):
         steps, t_new, dt_last, dt_min = call_with_literals(
             advance_fluid, (2, 3), self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
             self.params, self.state, self.state2, self.work, self.planes,
-            Span(t, t_stop, max_steps, self.dt_fixed, self.rates_ready))
+            Span(t, t_stop, max_steps, self.dt_fixed, self.rates_ready, False))
         if self.threads.calls > 1:  # the first call loads (or compiles) the kernels
             self.threads.record(threads, time.perf_counter() - tick, steps)
         if steps:
@@ -988,15 +1009,15 @@ class WeaklyCompressible(Scheme):
         return pressure_from_modified(particles.p, rho0_g, height, particles.x[:, 1])
 
     def detect_free_surface(self, particles: Particles) -> None:
-        """Free-surface flags of the current state (div r below the threshold, Lee et al. 2008)."""
-        prm = self.params
-        self.div_r[:] = self.evaluate(particles, moments_only=True)["div_r"]
-        fluid = particles.kind == FLUID
-        particles.free_surface[:] = 0
-        near = np.zeros(particles.n, dtype=bool)
-        for px, py, nx, ny in self.planes:
-            near |= (particles.x[:, 0] - px) * nx + (particles.x[:, 1] - py) * ny < prm.support_radius
-        particles.free_surface[fluid] = (self.div_r < prm.free_surface_threshold)[fluid] & ~near[fluid]
+        """Free-surface flags and div r of the current state (div r below the threshold, Lee et
+        al. 2008), nothing else changed: a call of the time loop's compiled code that takes no
+        step (:class:`Span` ``moments_only``). That code is loaded for the run anyway; loading a
+        kernel of its own (:func:`evaluate_once`) cost 0.36 s at the first snapshot of a run."""
+        numba.set_num_threads(threads_for(particles.n))
+        call_with_literals(
+            advance_fluid, (2, 3), self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
+            self.params, self.state, self.state2, self.work, self.planes,
+            Span(0.0, 0.0, 0, self.dt_fixed, self.rates_ready, True))
 
     def extra_fields(self, particles: Particles) -> dict:
         if not self.params.fluid_pass:
