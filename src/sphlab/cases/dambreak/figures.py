@@ -37,9 +37,9 @@ def figures(run_dir: Path) -> list[Path]:
     # one colour scale per column, so that the rows compare: each panel is painted from the arrays
     # into a background Matplotlib draws once per column (post.animation.particle_panel), 0.4 s
     # for the figure instead of 1.1-1.3 s for six panels of Matplotlib scatters
-    fluid_values = [(f["kind"] == FLUID, f) for _, _, f in rows]
-    pmax = max(float(np.percentile(f["p"][fl], 99)) if fl.any() else 0.0 for fl, f in fluid_values) or 1.0
-    vmax = max(float(field_values(f, "speed")[fl].max()) if fl.any() else 0.0 for fl, f in fluid_values) or 1.0
+    fluid_masks = [(f["kind"] == FLUID, f) for _, _, f in rows]
+    pmax = max(float(np.percentile(f["p"][fl], 99)) if fl.any() else 0.0 for fl, f in fluid_masks) or 1.0
+    vmax = max(float(field_values(f, "speed")[fl].max()) if fl.any() else 0.0 for fl, f in fluid_masks) or 1.0
     columns = [("p", "pressure", (0.0, pmax)), ("speed", "speed", (0.0, vmax))]
     first = rows[0][2]
     painters = [particle_panel(dict(params, case="dambreak"), summary, first, name, limits, dpi=DPI,
