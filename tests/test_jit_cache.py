@@ -107,7 +107,7 @@ def test_a_run_executes_the_cache_files_code_even_on_a_cold_cache(tmp_path):
     assert "RuntimeWarning" not in done.stderr, done.stderr  # the child compile did not fail
     misses_loop, misses_once, loaded = map(int, done.stdout.split()[-3:])
     assert (misses_loop, misses_once) == (0, 0)  # nothing compiled in the run's process
-    assert loaded == 2  # the time loop and the one-off evaluation, from the cache files
+    assert loaded == 1  # the time loop (which makes the snapshots' free-surface fields too), from its cache file
 
 
 def test_the_kernels_run_as_plain_python_with_the_jit_disabled(tmp_path):
