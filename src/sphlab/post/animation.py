@@ -129,22 +129,21 @@ class FrameRecorder:
 
 
 def particle_panel(params: dict, summary: dict, fields: dict, field: str, limits: tuple[float, float], *,
-                   dpi: int, title: str, figsize: tuple[float, float] | None = None) -> "FramePainter":
+                   dpi: int, title: str, width: float = 7.0) -> "FramePainter":
     """The painter of one picture of the particles coloured by ``field`` on the colour scale
     ``limits``: Matplotlib draws, once, the axes of the case's frame with the walls of the
     snapshot ``fields`` (they do not move), the colour bar and the title's place (``title``, the
-    longest a frame will show); :meth:`FramePainter.paint` then paints each state. ``figsize``
-    (inches): default 7 inches wide, as high as the frame's aspect asks."""
+    longest a frame will show); :meth:`FramePainter.paint` then paints each state. ``width``
+    (inches): the picture's; its height is what the frame's aspect asks."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     case = params.get("case", "")
     fluid0 = fields["kind"] == FLUID
     dx = spacing(summary, fields["x"][fluid0])
     xlim, ylim = frame_limits(params, case, fields["x"], dx)
-    if figsize is None:
-        aspect = (ylim[1] - ylim[0]) / max(xlim[1] - xlim[0], 1e-30)
-        figsize = (7.0, float(np.clip(7.0 * aspect * 0.85 + 0.9, 2.4, 7.0)))
-    fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
+    aspect = (ylim[1] - ylim[0]) / max(xlim[1] - xlim[0], 1e-30)
+    fig = Figure(figsize=(width, float(np.clip(width * aspect * 0.85 + 0.9, 2.4, width))), dpi=dpi,
+                 layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     ax.set_xlim(*xlim)
