@@ -1011,8 +1011,9 @@ class WeaklyCompressible(Scheme):
     def detect_free_surface(self, particles: Particles) -> None:
         """Free-surface flags and div r of the current state (div r below the threshold, Lee et
         al. 2008), nothing else changed: a call of the time loop's compiled code that takes no
-        step (:class:`Span` ``moments_only``). That code is loaded for the run anyway; loading a
-        kernel of its own (:func:`evaluate_once`) cost 0.36 s at the first snapshot of a run."""
+        step (:class:`Span` ``moments_only``). That code is loaded for the run anyway: one kernel
+        fewer to load than with :func:`evaluate_once`, and no result arrays made per snapshot
+        (the default dam break's whole run A/B 0.968)."""
         numba.set_num_threads(threads_for(particles.n))
         call_with_literals(
             advance_fluid, (2, 3), self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
