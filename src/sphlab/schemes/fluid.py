@@ -515,13 +515,20 @@ def near_planes(x, a, planes, distance):
     return False
 
 
+@jit(inline=True)
+def is_free_surface(x, a, div_r, planes, prm):
+    """Particle a (fluid) is at the free surface: its position divergence ``div_r`` is below the
+    threshold (Lee et al. 2008), and it is not within a support radius of a collision plane,
+    whose wall truncates its kernel, not the surface."""
+    return div_r < prm.free_surface_threshold and not near_planes(x, a, planes, prm.support_radius)
+
+
 @jit(parallel=True)
 def apply_fluid_moments(x, rho, rho_start, p, m, free_surface, div_r, rho_cspm, planes, prm, fluid_list, n_fluid,
                         p_rho2, volume):
     """Use the fluid sums: CSPM density (Chen et al. 1999, eq. 12) and its Tait pressure, the
-    free-surface flag and the paper's zero pressure there, no tension if asked. Particles within
-    a support radius of a collision plane are never free-surface particles: their kernel is
-    truncated by the wall, not by the surface.
+    free-surface flag (:func:`is_free_surface`) and the paper's zero pressure there, no tension
+    if asked.
 
     The CSPM density replaces the density of the state it is evaluated at. In a two-stage step
     (evaluated at mid-step) the start-of-step density ``rho_start``, from which the corrector
@@ -533,7 +540,7 @@ def apply_fluid_moments(x, rho, rho_start, p, m, free_surface, div_r, rho_cspm, 
             rho_start[a] += rho_cspm[a] - rho[a]
             rho[a] = rho_cspm[a]
             p[a] = tait_pressure(rho[a], prm.rho0, prm.b, prm.gamma)
-        fs = div_r[a] < prm.free_surface_threshold and not near_planes(x, a, planes, prm.support_radius)
+        fs = is_free_surface(x, a, div_r[a], planes, prm)
         free_surface[a] = 1 if fs else 0
         if fs and prm.free_surface_zero_pressure:
             p[a] = 0.0
@@ -545,14 +552,13 @@ def apply_fluid_moments(x, rho, rho_start, p, m, free_surface, div_r, rho_cspm, 
 
 @jit(parallel=True)
 def free_surface_of(x, kind, index, div_r, planes, prm, free_surface_out, div_r_out):
-    """The free-surface flags of the sorted state (div r below the threshold, Lee et al. 2008;
-    never within a support radius of a collision plane, as in :func:`apply_fluid_moments`) and
-    div r itself, written in the particles' order (``index``); zero for the other particles."""
+    """The free-surface flags of the sorted state (:func:`is_free_surface`) and div r itself,
+    written in the particles' order (``index``); zero for the other particles."""
     for k in prange(x.shape[0]):
         a = index[k]
         fluid = kind[k] == FLUID
         div_r_out[a] = div_r[k] if fluid else 0.0
-        fs = fluid and div_r[k] < prm.free_surface_threshold and not near_planes(x, k, planes, prm.support_radius)
+        fs = fluid and is_free_surface(x, k, div_r[k], planes, prm)
         free_surface_out[a] = 1 if fs else 0
 
 
