@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from pathlib import Path
 
 import h5py
 import meshio
@@ -290,3 +291,98 @@ def test_output_jobs_wait_for_the_first_compiled_call(tmp_path, monkeypatch):
                                                           "output.plots": False}), tmp_path / "run")
     sim.run()
     assert 0.0 < starts[0] < 0.01, starts  # after the first compiled call, long before the end
+
+
+TINY_DAMBREAK = {"geometry.dx": 0.012, "geometry.tank_length": 0.4, "time.t_end": 0.04, "output.every": 0.01,
+                 "output.vtk": True, "output.plots": True}
+
+
+def _children() -> list[int]:
+    """The processes whose parent is this one (Linux's /proc)."""
+    import os
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # ended meanwhile
+            continue
+        if int(fields[1]) == os.getpid():
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _output_files(run_dir) -> dict:
+    """The bytes of the run's ParaView files and figures, by path in the run folder."""
+    return {str(p.relative_to(run_dir)): p.read_bytes() for sub in ("export", "plots")
+            for p in sorted((run_dir / sub).rglob("*")) if p.is_file()}
+
+
+def test_the_hooks_run_in_a_process_of_their_own_and_make_the_same_files(tmp_path, monkeypatch):
+    """A run's ParaView files, frames, figures and animation are made in a child process (at nice
+    +15), not on a thread of the run's own (they would take Python's lock in turn with the solver's
+    calls): the hooks' calls happen in another process, which is gone when the run returns, and
+    the files are the same bytes as the ones made on the output thread."""
+    import os
+
+    from sphlab.io import background
+    from sphlab.post.outputs import CaseOutputs
+    seen = tmp_path / "seen.txt"
+    real = CaseOutputs.on_snapshot
+
+    def on_snapshot(self, *args):  # (copied into the child by the fork, as the hooks are)
+        with open(seen, "a") as fh:
+            fh.write(f"{os.getpid()} {os.getpriority(os.PRIO_PROCESS, 0)}\n")
+        real(self, *args)
+
+    monkeypatch.setattr(CaseOutputs, "on_snapshot", on_snapshot)
+    case = sphlab.load_case("dambreak", overrides=TINY_DAMBREAK)
+    sphlab.run(case, out=tmp_path / "process")
+    assert _children() == []
+    calls = [line.split() for line in seen.read_text().splitlines()]
+    assert len(calls) == 5  # t = 0, 0.01, ..., 0.04
+    pids = {int(pid) for pid, _ in calls}
+    assert os.getpid() not in pids and len(pids) == 1
+    main = os.getpriority(os.PRIO_PROCESS, 0)
+    assert all(int(nice) == max(main, background.NICENESS) or int(nice) == main + background.NICENESS
+               for _, nice in calls)
+    seen.unlink()
+    monkeypatch.setattr(background, "OUTPUT_PROCESS", False)
+    sphlab.run(sphlab.load_case("dambreak", overrides=TINY_DAMBREAK), out=tmp_path / "thread")
+    assert {int(line.split()[0]) for line in seen.read_text().splitlines()} == {os.getpid()}
+    made = _output_files(tmp_path / "process")
+    assert {"export/snapshots.pvd", "plots/fields.png", "plots/front_height.png"} <= set(made)
+    assert sum(name.endswith(".vtu") for name in made) == 5
+    assert made == _output_files(tmp_path / "thread")
+
+
+def test_a_failure_in_the_hooks_process_is_the_runs_one_line_error(tmp_path, monkeypatch):
+    """A write that fails in the hooks' process (here the ParaView series: disk full) stops the
+    run with the one-line error of a write that fails in the run's own process, naming what could
+    not be written; a hooks' process that dies (here at its first snapshot) is reported the same
+    way, with its exit code, and the run does not wait for it forever."""
+    import errno
+    import os
+
+    import sphlab.io.export
+    from sphlab.post.outputs import CaseOutputs
+    from sphlab.simulation.errors import WriteError
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(sphlab.io.export, "export_vtk", full)
+    with pytest.raises(WriteError, match=r"cannot write \S*export: no space left on device \(disk full\)"):
+        sphlab.run(sphlab.load_case("dambreak", overrides=TINY_DAMBREAK), out=tmp_path / "full")
+    assert _children() == []
+    monkeypatch.undo()
+    run_pid = os.getpid()
+
+    def die(self, *args):
+        if os.getpid() != run_pid:
+            os._exit(3)
+
+    monkeypatch.setattr(CaseOutputs, "on_snapshot", die)
+    with pytest.raises(WriteError, match=r"the output process ended before the outputs were made \(exit code 3\)"):
+        sphlab.run(sphlab.load_case("dambreak", overrides=TINY_DAMBREAK), out=tmp_path / "dead")
+    assert _children() == []
+    assert len(list_snapshots(tmp_path / "dead")) == 5  # the run's own files are all there

@@ -28,13 +28,17 @@ def run_dir(tmp_path_factory) -> Path:
     return out
 
 
-def test_animation_frames_drawn_during_the_run_show_the_snapshots(tmp_path):
+def test_animation_frames_drawn_during_the_run_show_the_snapshots(tmp_path, monkeypatch):
     """The frames drawn beside the solver, as the snapshots were written, are pixel for pixel the
     frames drawn afterwards from the snapshot files with the same colour scale: each frame shows
-    its own snapshot's state, at its own time. And the run's animation was encoded from them."""
+    its own snapshot's state, at its own time. And the run's animation was encoded from them.
+    (The hooks on the output thread, so that their frames can be read here; in their own process
+    they make the same files: tests/test_io.py.)"""
     import numpy as np
+    from sphlab.io import background
     from sphlab.io.snapshots import read_snapshot
     from sphlab.runner import simulation_for as simulation
+    monkeypatch.setattr(background, "OUTPUT_PROCESS", False)
     sim = simulation(sphlab.load_case("dambreak", overrides=TINY), tmp_path / "db")
     sim.run()
     live = sim.outputs.recorder

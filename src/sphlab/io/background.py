@@ -1,5 +1,6 @@
 """Output work beside the solver: one background thread that does, while the run goes on, what
-the end of the run would otherwise wait for.
+the end of the run would otherwise wait for, and, where it can be forked, a process of its own for
+the hooks' work (:class:`HooksProcess`).
 
 The compiled time loop releases Python's lock (``nogil``), so this thread runs on another core
 while the solver steps. Once the run's first compiled call has loaded the kernels
@@ -11,13 +12,24 @@ of a dam-break snapshot), which the solver no longer waits for. Jobs run in orde
 snapshot no later one is written, and the run's thread raises the failure (with the file's name)
 at its next snapshot, checkpoint or the end. The run waits for every job before its final figures
 and report, so that every file is complete when the run returns.
+
+The hooks' own work (ParaView files, frames, figures, report: Python and Matplotlib) runs in a
+forked child process where it can (:func:`hooks_for_run`). On the output thread it took Python's
+lock in turn with the run's thread, which needs it each time a compiled call returns; measured on
+the default dam break (2 cores), the solver stepped 2.6-3.0 s with the hooks on that thread and
+1.6-1.9 s with no hooks at all, while a separate process as busy (at nice +15) cost it 0-0.35 s.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
+import pickle
+import signal
 import sys
 import threading
+import warnings
+from contextlib import contextmanager
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable
@@ -46,6 +58,7 @@ class OutputHooks:
     checkpoints, probes and summary only."""
 
     wants_fields = False  # on_snapshot needs the snapshot's arrays (a copy taken on the run's thread)
+    in_process = False  # the hooks may run in a child process (HooksProcess): they hold no state the run reads
 
     def on_start(self) -> None:
         """On the output thread, once the run's first compiled call has returned (e.g. load the
@@ -61,13 +74,182 @@ class OutputHooks:
         ``writing(what)`` is the context that turns a failed write of ``what`` into the run's
         one-line error, ``log`` prints a line."""
 
+OUTPUT_PROCESS = True
+"""Run the hooks that allow it (``OutputHooks.in_process``) in a forked child process, where the
+run's process can fork safely (Linux, no other Python thread); otherwise, or with False, on the
+output thread."""
+
+
+def hooks_for_run(hooks: OutputHooks) -> OutputHooks:
+    """The hooks a run calls: ``hooks`` in a child process (:class:`HooksProcess`) where they allow
+    it and the process can be forked, else ``hooks`` themselves (on the output thread). A fork
+    copies the hooks as they are, with no pickling and no second import of the package; it is
+    unsafe where another Python thread may hold a lock (a Dask worker, a notebook's kernel), so
+    those runs keep the thread."""
+    if (OUTPUT_PROCESS and hooks.in_process and sys.platform.startswith("linux")
+            and threading.active_count() == 1):
+        return HooksProcess(hooks)
+    return hooks
+
+
+class HooksProcess(OutputHooks):
+    """``hooks`` run in a forked child process, in the order the run calls them: their start at
+    once (the plotting import, beside the kernels' load on another core), then each snapshot, then
+    :meth:`after_run`, whose log lines and failures come back to the run's thread (a failure
+    inside ``writing(what)`` is raised again inside the run's own ``writing(what)``: the same
+    one-line error). The child runs at nice +15, ignores Ctrl-C (the run stops and then closes
+    it) and ends when the run's process does (its end of the pipe closes)."""
+
+    def __init__(self, hooks: OutputHooks):
+        self.hooks = hooks
+        self.wants_fields = hooks.wants_fields
+        self._conn, child = multiprocessing.Pipe()
+        sys.stdout.flush()  # (what is buffered would be written twice)
+        sys.stderr.flush()
+        with warnings.catch_warnings():
+            # Python >= 3.12 warns that the process has other threads: Numba's workers, which the
+            # child never needs (the hooks run no compiled code)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            # os.fork, not a multiprocessing.Process: the lab's runs are daemonic processes, which
+            # multiprocessing does not let have children
+            self.pid = os.fork()
+        if self.pid == 0:  # the child: the hooks, then out without the parent's exit handlers
+            code = 1
+            try:
+                _serve_hooks(hooks, child, self._conn)
+                code = 0
+            finally:
+                os._exit(code)
+        child.close()
+        self.exitcode: int | None = None
+        self._lock = threading.Lock()  # (the output thread sends the snapshots, the run's thread the rest)
+        self._send(("start",))
+
+    def _send(self, message: tuple) -> None:
+        with self._lock:
+            try:
+                self._conn.send(message)
+            except (BrokenPipeError, ConnectionResetError, OSError):  # the child is gone: after_run says so
+                pass
+
+    def on_snapshot(self, path: Path, index: int, t: float, fields: dict | None) -> None:
+        self._send(("snapshot", path, index, t, fields))
+
+    def after_run(self, run_dir: Path, wait: Callable[[], None], writing: Callable, log: Callable[[str], None]) -> None:
+        wait()  # every snapshot is written and sent
+        self._send(("after_run", Path(run_dir)))
+        while True:
+            try:
+                message = self._conn.recv()
+            except (EOFError, OSError):
+                self._join()
+                with writing(Path(run_dir)):
+                    raise OSError(f"the output process ended before the outputs were made "
+                                  f"(exit code {self.exitcode})")
+            if message[0] == "log":
+                log(message[1])
+            elif message[0] == "failed":
+                _, what, exc = message
+                if what is None:
+                    raise exc
+                with writing(what):
+                    raise exc
+            else:  # "done"
+                return
+
+    def _join(self) -> None:
+        if self.exitcode is None:
+            _, status = os.waitpid(self.pid, 0)
+            self.exitcode = os.waitstatus_to_exitcode(status)
+
+    def close(self) -> None:
+        """Let the child finish what it was sent (no snapshot's files are dropped), then end it."""
+        self._send(("stop",))
+        self._join()
+        self._conn.close()
+
+
+class _Reported(Exception):
+    """A failure already sent to the run's process."""
+
+
+def _sendable(exc: BaseException) -> BaseException:
+    """``exc`` with the child's traceback as a note, or a RuntimeError with its text where it
+    cannot be pickled."""
+    import traceback
+    note = "in the output process:\n" + "".join(traceback.format_exception(exc)).rstrip()
+    try:
+        exc = pickle.loads(pickle.dumps(exc))
+    except Exception:
+        exc = RuntimeError(f"{exc.__class__.__name__}: {exc}")
+    if hasattr(exc, "add_note"):
+        exc.add_note(note)
+    return exc
+
+
+def _serve_hooks(hooks: OutputHooks, conn, parent_end) -> None:
+    """The child of :class:`HooksProcess`: the hooks' calls as the messages come, until "stop" or
+    the end of the pipe. A failure of the start or of a snapshot's hooks is raised where the end
+    of the run waits for them (``wait`` inside its ``after_run``), as on the output thread."""
+    parent_end.close()  # so that the pipe ends when the run's process does
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # (not the run's own handler, copied by the fork)
+    try:
+        os.nice(NICENESS)
+    except OSError:
+        pass
+    errors: list[BaseException] = []
+
+    def wait() -> None:
+        if errors:
+            raise errors[0]
+
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        kind = message[0]
+        if kind == "stop":
+            return
+        try:
+            if kind == "start":
+                hooks.on_start()
+            elif kind == "snapshot":
+                hooks.on_snapshot(*message[1:])
+            else:  # "after_run"
+                _after_run(hooks, conn, message[1], wait)
+        except BaseException as exc:  # (on_start, on_snapshot: raised by wait)
+            errors.append(exc)
+
+
+def _after_run(hooks: OutputHooks, conn, run_dir: Path, wait: Callable[[], None]) -> None:
+    @contextmanager
+    def writing(what):
+        try:
+            yield
+        except _Reported:
+            raise
+        except BaseException as exc:
+            conn.send(("failed", Path(what), _sendable(exc)))
+            raise _Reported from None
+
+    try:
+        hooks.after_run(run_dir, wait, writing, lambda line: conn.send(("log", line)))
+    except _Reported:
+        return
+    except BaseException as exc:
+        conn.send(("failed", None, _sendable(exc)))
+        return
+    conn.send(("done",))
+
 
 class BackgroundOutputs:
     """Jobs of one run folder, done in order on one thread."""
 
     def __init__(self, run_dir: Path, hooks: OutputHooks | None = None):
         self.run_dir = Path(run_dir)
-        self.hooks = hooks if hooks is not None else OutputHooks()
+        self.hooks = hooks_for_run(hooks) if hooks is not None else OutputHooks()  # (before the thread starts)
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sphlab-outputs",
                                         initializer=_yield_to_solver)
         self._jobs: list[Future] = []
@@ -116,7 +298,13 @@ class BackgroundOutputs:
         for job in jobs:
             job.result()
 
+    def after_run(self, writing: Callable, log: Callable[[str], None]) -> None:
+        """The hooks' end of a run that finished (:meth:`OutputHooks.after_run`)."""
+        self.hooks.after_run(self.run_dir, self.wait, writing, log)
+
     def close(self) -> None:
-        """Finish the jobs (no snapshot is dropped), stop the thread."""
+        """Finish the jobs (no snapshot is dropped), stop the thread and the hooks' process."""
         self.start()
         self._pool.shutdown(wait=True)
+        if isinstance(self.hooks, HooksProcess):
+            self.hooks.close()

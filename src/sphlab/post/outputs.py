@@ -29,11 +29,12 @@ class CaseOutputs(OutputHooks):
         self.presentation = presentation(case.name, case.definition)
         self.animated = self.plots and self.presentation.animated
         self.wants_fields = self.animated
+        self.in_process = self.vtk or self.plots  # the hooks' work may run in a process of its own
         self.vtk_written: dict[str, tuple[float, str]] = {}
-        self.recorder = None  # the FrameRecorder of the animation, once made (on the output thread)
+        self.recorder = None  # the FrameRecorder of the animation, once made (where the hooks run)
         self.frames_failed: BaseException | None = None
 
-    # -- beside the solver (the output thread) ---------------------------------------------------
+    # -- beside the solver (the hooks' process, or the output thread) -------------------------
     def on_start(self) -> None:
         if not self.plots:
             return
@@ -68,7 +69,7 @@ class CaseOutputs(OutputHooks):
             except Exception as exc:  # a frame that cannot be drawn is drawn again from the files
                 self.frames_failed = exc
 
-    # -- at the end (the run's thread) -----------------------------------------------------------
+    # -- at the end (the hooks' process, or the run's thread) -------------------------------
     def after_run(self, run_dir: Path, wait: Callable[[], None], writing: Callable, log: Callable[[str], None]) -> None:
         run_dir = Path(run_dir)
         if self.vtk:

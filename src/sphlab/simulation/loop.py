@@ -272,7 +272,7 @@ class Simulation:
         with self._writing(self.run_dir / "summary.json"):
             atomic_write_json(self.run_dir / "summary.json", self.summary)
         if ok:  # the outputs beyond the run's own files (figures, report...)
-            self.outputs.after_run(self.run_dir, self.snapshots.wait_all, self._writing, self.log)
+            self.snapshots.after_run(self._writing, self.log)
 
     def _finish_quietly(self) -> None:
         """The summary of a failed run, if it can still be written."""

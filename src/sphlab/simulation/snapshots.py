@@ -65,10 +65,12 @@ class SnapshotWriter:
             self._outputs.close_snapshots()
             self.raise_failure()
 
-    def wait_all(self) -> None:
-        """Every output job is done (the first error of the hooks' jobs raised)."""
+    def after_run(self, writing: Callable, log: Callable[[str], None]) -> None:
+        """The hooks' end of a run that finished (its figures, report...), where they run."""
         if self._outputs is not None:
-            self._outputs.wait()
+            self._outputs.after_run(writing, log)
+        else:
+            self.hooks.after_run(self.run_dir, lambda: None, writing, log)
 
     def close(self) -> None:
         """Finish the jobs and stop the output thread."""
