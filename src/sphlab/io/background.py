@@ -102,7 +102,7 @@ class HooksProcess(OutputHooks):
 
     def __init__(self, hooks: OutputHooks):
         self.hooks = hooks
-        self.wants_fields = hooks.wants_fields
+        self.wants_fields = False  # (the child reads the arrays from the snapshot's file)
         self._conn, child = multiprocessing.Pipe()
         sys.stdout.flush()  # (what is buffered would be written twice)
         sys.stderr.flush()
@@ -133,7 +133,11 @@ class HooksProcess(OutputHooks):
                 pass
 
     def on_snapshot(self, path: Path, index: int, t: float, fields: dict | None) -> None:
-        self._send(("snapshot", path, index, t, fields))
+        """The snapshot's file, not its arrays: the child reads them from it where it wants them.
+        A message of a few hundred bytes never fills the pipe, so the output thread's next snapshot
+        never waits for the child (niced, it may get no core until the solver ends: the dam
+        break's arrays, 150 kB a snapshot, filled it and held the snapshots' writes up by 0.9 s)."""
+        self._send(("snapshot", path, index, t))
 
     def after_run(self, run_dir: Path, wait: Callable[[], None], writing: Callable, log: Callable[[str], None]) -> None:
         wait()  # every snapshot is written and sent
@@ -216,7 +220,12 @@ def _serve_hooks(hooks: OutputHooks, conn, parent_end) -> None:
             if kind == "start":
                 hooks.on_start()
             elif kind == "snapshot":
-                hooks.on_snapshot(*message[1:])
+                _, path, index, t = message
+                fields = None
+                if hooks.wants_fields:
+                    from .snapshots import read_snapshot
+                    fields = read_snapshot(path)[2]
+                hooks.on_snapshot(path, index, t, fields)
             else:  # "after_run"
                 _after_run(hooks, conn, message[1], wait)
         except BaseException as exc:  # (on_start, on_snapshot: raised by wait)

@@ -46,7 +46,7 @@ class SnapshotWriter:
                 copy = particles.copy()
                 args = (self.run_dir, self.index, t, steps, copy)
                 fields = None
-                if self.hooks.wants_fields:
+                if self._outputs.hooks.wants_fields:  # (the hooks as they run: on the thread, or in a process)
                     fields = {"x": copy.x, "kind": copy.kind, "v": copy.v, **extra}
                 self._outputs.snapshot(lambda: write_snapshot(*args, extra=extra), target, self.index, t, fields)
         self.index += 1
