@@ -316,7 +316,7 @@ def test_run_b_of_another_case_is_refused_with_a_message(tmp_path):
 def test_colour_by_during_a_run_and_reset(tmp_path):
     """"colour by" changed while a run goes on: the next frames carry the new field, and the view's
     palette and colour-bar label follow it; Reset stops the run (with its checkpoint) and clears
-    the views and the comparisons."""
+    the views and the runs' curves from the comparisons."""
     (tmp_path / "lab").mkdir()
     page = LabPage(LabRuns(tmp_path / "lab"), Document())
     page.controls.inputs["time.t_end"].value = "0.3"
@@ -331,4 +331,44 @@ def test_colour_by_during_a_run_and_reset(tmp_path):
     page.reset()
     run.join(60)
     assert run.outcome == "stopped" and read_summary(run.run_dir)["status"] == "interrupted"
-    assert slot.run is None and page.comparisons.children == [] and page.slots["A"].holder.children == []
+    assert slot.run is None and page.slots["A"].holder.children == []
+    # the comparisons are the case's again, each with its reference alone (no run's curves)
+    assert len(page.comparisons.children) == 2 and all(len(fig.renderers) == 1 for fig in page.comparisons.children)
+
+
+def test_the_comparisons_are_drawn_before_a_run_and_a_run_adds_its_curves(tmp_path):
+    """The case's comparisons (its references) are on the page before any run, so that the browser
+    lays them out before the solver starts; Run A adds its curves to those very plots, and Run A
+    again draws them afresh (its earlier curves gone, none drawn twice). The tank's pressure
+    comparison has depth growing downwards (its axis flipped)."""
+    (tmp_path / "lab").mkdir()
+    page = LabPage(LabRuns(tmp_path / "lab"), Document())
+    before = list(page.comparisons.children)
+    assert len(before) == 2 and all(len(fig.renderers) == 1 for fig in before)  # the references alone
+    page.controls.inputs["time.t_end"].value = repr(SHORT["time.t_end"])
+    for key in ("output.plots", "output.vtk"):
+        page.controls.inputs[key].active = False
+    page.start("A")
+    assert page.comparisons.children == before  # the same plots ...
+    assert all(len(fig.renderers) == 3 for fig in before)  # ... with the run's curve and its moving reference
+    page.slots["A"].run.join(120)
+    page.start("A")
+    again = page.comparisons.children
+    assert again != before and all(len(fig.renderers) == 3 for fig in again)
+    page.slots["A"].run.join(120)
+    page.reset()
+    page.choose_case("tank")
+    (pressure,) = page.comparisons.children
+    assert pressure.y_range.start > pressure.y_range.end  # depth down
+
+
+def test_a_lab_run_leaves_a_core_to_the_page(monkeypatch):
+    """On a machine of two cores a lab run steps on one thread (the browser and the server need
+    the other); with more, the run chooses its own thread count."""
+    import os
+
+    from sphlab.lab import runs
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    assert runs.run_threads() == "1"
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(8)))
+    assert runs.run_threads() is None

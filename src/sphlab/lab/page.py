@@ -210,10 +210,16 @@ class LabPage:
         values = definition.resolve({"preset": preset} if preset else {})
         self.controls = Controls(definition, values, on_change=self.choose_preset)
         self.controls_holder.children = [self.controls.tabs]
-        fields = list(fields_of(load_case(name)))
+        case = load_case(name)
+        fields = list(fields_of(case))
         self.field_select.options = fields
         self.field_select.value = fields[0]
         self.message.text = ""
+        if all(slot.run is None for slot in self.slots.values()):
+            # the comparisons drawn before any run: a run then adds its curves to them, and the
+            # browser lays them out now rather than while the run steps (Chromium spent about a
+            # second of a core building the view and the comparisons as a dam break began)
+            self.build_comparisons(case)
 
     def choose_preset(self, preset: str) -> None:
         """A preset sets many keys: show its values (edits made before are replaced)."""
@@ -265,8 +271,10 @@ class LabPage:
             self.message.text = html.escape(str(exc))
             return
         self.message.text = ""
-        slot.run = None
-        self.build_comparisons(case)  # fresh plots: the other run's curves drawn again on them
+        plots = case.definition.live_plots(case)
+        if slot.curves or not self.comparisons_show(plots):  # a run again in this place, or other references
+            slot.run = None
+            self.build_comparisons(case, plots)  # fresh plots: the other run's curves drawn again on them
         self.attach(slot, run)  # (and this run's)
 
     def pause(self) -> None:
@@ -345,11 +353,19 @@ class LabPage:
         slot.holder.children = [title, slot.status, fig, bar, fps, slot.results]
         self.attach_curves(slot)
 
-    def build_comparisons(self, case: Case) -> None:
-        """The case's live comparisons (:meth:`~sphlab.cases.base.CaseDefinition.live_plots`), each
-        with its reference; the runs' curves are added by :meth:`attach_curves`."""
+    def comparisons_show(self, plots: list) -> bool:
+        """Whether the comparisons drawn are those of ``plots`` (titles, axes and references)."""
+        drawn = [plot for plot, _ in getattr(self, "comparison_plots", [])]
+        return len(drawn) == len(plots) and all(
+            (a.title, a.x_label, a.y_label) == (b.title, b.x_label, b.y_label)
+            and all(np.array_equal(u, v) for u, v in zip(a.reference, b.reference)) for a, b in zip(drawn, plots))
+
+    def build_comparisons(self, case: Case, plots: list | None = None) -> None:
+        """The case's live comparisons (``plots``, by default
+        :meth:`~sphlab.cases.base.CaseDefinition.live_plots`), each with its reference; the runs'
+        curves are added by :meth:`attach_curves`."""
         figures = []
-        for k, plot in enumerate(case.definition.live_plots(case)):
+        for k, plot in enumerate(case.definition.live_plots(case) if plots is None else plots):
             x_ref, y_ref = plot.reference
             fig = figure(width=440, height=330, title=plot.title, x_axis_label=plot.x_label,
                          y_axis_label=plot.y_label, tools="pan,wheel_zoom,reset", name=f"comparison-{k}",
@@ -359,8 +375,8 @@ class LabPage:
                 fig.scatter(x_ref, y_ref, size=7, fill_color=None, line_color="black", legend_label=plot.reference_label)
             else:
                 fig.line(x_ref, y_ref, color="black", line_width=1.5, legend_label=plot.reference_label)
-            if plot.invert_y:
-                fig.y_range.flipped = True
+            if plot.invert_y:  # (a fixed range is flipped by its ends: it has no "flipped")
+                fig.y_range.start, fig.y_range.end = fig.y_range.end, fig.y_range.start
             fig.legend.location = plot.legend
             fig.legend.label_text_font_size = "10px"
             figures.append((plot, fig))

@@ -47,6 +47,21 @@ MAX_POINTS = 20_000
 MAX_RUNS = 4
 """Runs the lab holds at once by default (``sphlab lab --max-runs``)."""
 
+PAGE_CORES = 1
+"""Cores the page needs beside a run (the browser drawing the frames, this server). On a machine
+with no more than this many cores beyond one, a run steps on one thread: measured on the default
+dam break with the page open in headless Chromium on 2 cores, Chromium took about 0.6 of a core
+and the server 0.2, and a two-thread run, whose every parallel loop waits for the thread that
+lost its core, stepped 3.8-3.9 s against 3.3-3.5 s on one thread (1.7 s on two with no page)."""
+
+
+def run_threads() -> str | None:
+    """``SPHLAB_THREADS`` for a lab run: "1" where the machine has no core to spare for the page
+    (:data:`PAGE_CORES`), else None (the run's own choice, or what the user set)."""
+    import os
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return "1" if cores <= 1 + PAGE_CORES else None
+
 def fields_of(case: Case) -> dict[str, tuple[str, Callable]]:
     """The fields a run of ``case`` can be coloured by: name -> (label with unit, f(sim) -> one
     value per particle)."""
@@ -267,6 +282,9 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
     # stops it with a checkpoint, as the server would
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     server = os.getppid()
+    threads = run_threads()
+    if "SPHLAB_THREADS" not in os.environ and threads is not None:
+        os.environ["SPHLAB_THREADS"] = threads  # (read when the run's scheme is prepared)
 
     class Reporter:
         """Between two compiled calls: a frame when one is due, the wait while paused, the stop."""
