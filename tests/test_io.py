@@ -318,10 +318,10 @@ def _output_files(run_dir) -> dict:
 
 
 def test_the_hooks_run_in_a_process_of_their_own_and_make_the_same_files(tmp_path, monkeypatch):
-    """A run's ParaView files, frames, figures and animation are made in a child process (at nice
-    +15), not on a thread of the run's own (they would take Python's lock in turn with the solver's
-    calls): the hooks' calls happen in another process, which is gone when the run returns, and
-    the files are the same bytes as the ones made on the output thread."""
+    """A run's ParaView files, and its frames, figures and animation, are made in two child
+    processes (at nice +15), not on a thread of the run's own (they would take Python's lock in
+    turn with the solver's calls): the hooks' calls happen in other processes, which are gone when
+    the run returns, and the files are the same bytes as the ones made on the output thread."""
     import os
 
     from sphlab.io import background
@@ -339,9 +339,9 @@ def test_the_hooks_run_in_a_process_of_their_own_and_make_the_same_files(tmp_pat
     sphlab.run(case, out=tmp_path / "process")
     assert _children() == []
     calls = [line.split() for line in seen.read_text().splitlines()]
-    assert len(calls) == 5  # t = 0, 0.01, ..., 0.04
+    assert len(calls) == 2 * 5  # t = 0, 0.01, ..., 0.04, in each part's process
     pids = {int(pid) for pid, _ in calls}
-    assert os.getpid() not in pids and len(pids) == 1
+    assert os.getpid() not in pids and len(pids) == 2  # the ParaView files, the rest
     main = os.getpriority(os.PRIO_PROCESS, 0)
     assert all(int(nice) == max(main, background.NICENESS) or int(nice) == main + background.NICENESS
                for _, nice in calls)

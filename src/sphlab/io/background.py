@@ -1,6 +1,6 @@
 """Output work beside the solver: one background thread that does, while the run goes on, what
-the end of the run would otherwise wait for, and, where it can be forked, a process of its own for
-the hooks' work (:class:`HooksProcess`).
+the end of the run would otherwise wait for, and, where the run's process can fork, processes of
+their own for the hooks' work (:class:`HooksProcesses`).
 
 The compiled time loop releases Python's lock (``nogil``), so this thread runs on another core
 while the solver steps. Once the run's first compiled call has loaded the kernels
@@ -13,8 +13,8 @@ snapshot no later one is written, and the run's thread raises the failure (with 
 at its next snapshot, checkpoint or the end. The run waits for every job before its final figures
 and report, so that every file is complete when the run returns.
 
-The hooks' own work (ParaView files, frames, figures, report: Python and Matplotlib) runs in a
-forked child process where it can (:func:`hooks_for_run`). On the output thread it took Python's
+The hooks' own work (ParaView files, frames, figures, report: Python and Matplotlib) runs in
+forked child processes where it can (:func:`hooks_for_run`). On the output thread it took Python's
 lock in turn with the run's thread, which needs it each time a compiled call returns; measured on
 the default dam break (2 cores), the solver stepped 2.6-3.0 s with the hooks on that thread and
 1.6-1.9 s with no hooks at all, while a separate process as busy (at nice +15) cost it 0-0.35 s.
@@ -60,6 +60,11 @@ class OutputHooks:
     wants_fields = False  # on_snapshot needs the snapshot's arrays (a copy taken on the run's thread)
     in_process = False  # the hooks may run in a child process (HooksProcess): they hold no state the run reads
 
+    def parts(self) -> list["OutputHooks"]:
+        """Parts of these hooks that need nothing of each other (each may run in a process of its
+        own, :class:`HooksProcesses`): here the hooks whole."""
+        return [self]
+
     def on_start(self) -> None:
         """On the output thread, once the run's first compiled call has returned (e.g. load the
         plotting library)."""
@@ -81,28 +86,30 @@ output thread."""
 
 
 def hooks_for_run(hooks: OutputHooks) -> OutputHooks:
-    """The hooks a run calls: ``hooks`` in a child process (:class:`HooksProcess`) where they allow
-    it and the process can be forked, else ``hooks`` themselves (on the output thread). A fork
+    """The hooks a run calls: ``hooks`` in child processes, one per part (:class:`HooksProcesses`),
+    where they allow it and the process can be forked, else ``hooks`` themselves (on the output
+    thread). A fork
     copies the hooks as they are, with no pickling and no second import of the package; it is
     unsafe where another Python thread may hold a lock (a Dask worker, a notebook's kernel), so
     those runs keep the thread."""
     if (OUTPUT_PROCESS and hooks.in_process and sys.platform.startswith("linux")
             and threading.active_count() == 1):
-        return HooksProcess(hooks)
+        return HooksProcesses(hooks.parts())
     return hooks
 
 
-class HooksProcess(OutputHooks):
+class HooksProcess:
     """``hooks`` run in a forked child process, in the order the run calls them: their start at
     once (the plotting import, beside the kernels' load on another core), then each snapshot, then
-    :meth:`after_run`, whose log lines and failures come back to the run's thread (a failure
+    their ``after_run``, whose log lines and failures come back to the run's thread (a failure
     inside ``writing(what)`` is raised again inside the run's own ``writing(what)``: the same
     one-line error). The child runs at nice +15, ignores Ctrl-C (the run stops and then closes
     it) and ends when the run's process does (its end of the pipe closes)."""
 
-    def __init__(self, hooks: OutputHooks):
+    def __init__(self, hooks: OutputHooks, others: tuple = ()):
+        """``others``: the run's ends of the pipes of children forked before (closed in this one,
+        so that each pipe ends when the run's process does)."""
         self.hooks = hooks
-        self.wants_fields = False  # (the child reads the arrays from the snapshot's file)
         self._conn, child = multiprocessing.Pipe()
         sys.stdout.flush()  # (what is buffered would be written twice)
         sys.stderr.flush()
@@ -116,6 +123,8 @@ class HooksProcess(OutputHooks):
         if self.pid == 0:  # the child: the hooks, then out without the parent's exit handlers
             code = 1
             try:
+                for conn in others:
+                    conn.close()
                 _serve_hooks(hooks, child, self._conn)
                 code = 0
             finally:
@@ -132,16 +141,18 @@ class HooksProcess(OutputHooks):
             except (BrokenPipeError, ConnectionResetError, OSError):  # the child is gone: after_run says so
                 pass
 
-    def on_snapshot(self, path: Path, index: int, t: float, fields: dict | None) -> None:
+    def on_snapshot(self, path: Path, index: int, t: float) -> None:
         """The snapshot's file, not its arrays: the child reads them from it where it wants them.
         A message of a few hundred bytes never fills the pipe, so the output thread's next snapshot
         never waits for the child (niced, it may get no core until the solver ends: the dam
         break's arrays, 150 kB a snapshot, filled it and held the snapshots' writes up by 0.9 s)."""
         self._send(("snapshot", path, index, t))
 
-    def after_run(self, run_dir: Path, wait: Callable[[], None], writing: Callable, log: Callable[[str], None]) -> None:
-        wait()  # every snapshot is written and sent
+    def begin_after_run(self, run_dir: Path) -> None:
         self._send(("after_run", Path(run_dir)))
+
+    def end_after_run(self, run_dir: Path, writing: Callable, log: Callable[[str], None]) -> None:
+        """Wait for the child's after_run: its log lines, its failure raised here."""
         while True:
             try:
                 message = self._conn.recv()
@@ -167,10 +178,41 @@ class HooksProcess(OutputHooks):
             self.exitcode = os.waitstatus_to_exitcode(status)
 
     def close(self) -> None:
-        """Let the child finish what it was sent (no snapshot's files are dropped), then end it."""
         self._send(("stop",))
         self._join()
         self._conn.close()
+
+
+class HooksProcesses(OutputHooks):
+    """The parts of a run's hooks (:meth:`OutputHooks.parts`), each in a child process of its own
+    (:class:`HooksProcess`). While the solver holds both cores the children get little of them:
+    most of their work comes after the loop, where the parts (the dam break's ParaView files, and
+    its frames, figures and report) then take a core each instead of one after the other. Their
+    ends of the run are waited for in the parts' order, so the first part's failure is the one
+    raised."""
+
+    wants_fields = False  # (each child reads the arrays it wants from the snapshot's file)
+
+    def __init__(self, parts: list[OutputHooks]):
+        self.processes: list[HooksProcess] = []
+        for part in parts:
+            self.processes.append(HooksProcess(part, tuple(p._conn for p in self.processes)))
+
+    def on_snapshot(self, path: Path, index: int, t: float, fields: dict | None) -> None:
+        for process in self.processes:
+            process.on_snapshot(path, index, t)
+
+    def after_run(self, run_dir: Path, wait: Callable[[], None], writing: Callable, log: Callable[[str], None]) -> None:
+        wait()  # every snapshot is written and sent
+        for process in self.processes:
+            process.begin_after_run(run_dir)
+        for process in self.processes:
+            process.end_after_run(run_dir, writing, log)
+
+    def close(self) -> None:
+        """Let each child finish what it was sent (no snapshot's files are dropped), then end it."""
+        for process in self.processes:
+            process.close()
 
 
 class _Reported(Exception):
@@ -312,8 +354,8 @@ class BackgroundOutputs:
         self.hooks.after_run(self.run_dir, self.wait, writing, log)
 
     def close(self) -> None:
-        """Finish the jobs (no snapshot is dropped), stop the thread and the hooks' process."""
+        """Finish the jobs (no snapshot is dropped), stop the thread and the hooks' processes."""
         self.start()
         self._pool.shutdown(wait=True)
-        if isinstance(self.hooks, HooksProcess):
+        if isinstance(self.hooks, HooksProcesses):
             self.hooks.close()

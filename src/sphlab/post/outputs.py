@@ -7,6 +7,7 @@ only."""
 
 from __future__ import annotations
 
+import copy
 import warnings
 from pathlib import Path
 from typing import Callable
@@ -30,9 +31,21 @@ class CaseOutputs(OutputHooks):
         self.animated = self.plots and self.presentation.animated
         self.wants_fields = self.animated
         self.in_process = self.vtk or self.plots  # the hooks' work may run in a process of its own
+        self.report = True  # report.html (and the animation) made at the end by these hooks
         self.vtk_written: dict[str, tuple[float, str]] = {}
         self.recorder = None  # the FrameRecorder of the animation, once made (where the hooks run)
         self.frames_failed: BaseException | None = None
+
+    def parts(self) -> list["CaseOutputs"]:
+        """The ParaView files, and the rest (frames, figures, animation, report), where the run
+        makes both: neither needs the other, so each may run in a process of its own."""
+        if not (self.vtk and self.plots):
+            return [self]
+        vtk, rest = copy.copy(self), copy.copy(self)
+        vtk.plots = vtk.animated = vtk.wants_fields = vtk.report = False
+        vtk.vtk_written = {}
+        rest.vtk = False
+        return [vtk, rest]
 
     # -- beside the solver (the hooks' process, or the output thread) -------------------------
     def on_start(self) -> None:
@@ -77,6 +90,8 @@ class CaseOutputs(OutputHooks):
             with writing(run_dir / "export"):
                 wait()
                 export_vtk(run_dir, self.vtk_written)
+        if not self.report:
+            return
         if self.plots and self.presentation.figures is not None:
             with writing(run_dir / "plots"), warnings.catch_warnings():
                 warnings.simplefilter("ignore")
