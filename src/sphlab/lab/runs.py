@@ -62,6 +62,7 @@ def run_threads() -> str | None:
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return "1" if cores <= 1 + PAGE_CORES else None
 
+
 def fields_of(case: Case) -> dict[str, tuple[str, Callable]]:
     """The fields a run of ``case`` can be coloured by: name -> (label with unit, f(sim) -> one
     value per particle)."""

@@ -73,7 +73,7 @@ class SnapshotWriter:
             self.hooks.after_run(self.run_dir, lambda: None, writing, log)
 
     def close(self) -> None:
-        """Finish the jobs and stop the output thread."""
+        """Finish the jobs and stop the output thread (and the hooks' processes)."""
         if self._outputs is not None:
             self._outputs.close()
             self._outputs = None
