@@ -386,3 +386,36 @@ def test_a_failure_in_the_hooks_process_is_the_runs_one_line_error(tmp_path, mon
         sphlab.run(sphlab.load_case("dambreak", overrides=TINY_DAMBREAK), out=tmp_path / "dead")
     assert _children() == []
     assert len(list_snapshots(tmp_path / "dead")) == 5  # the run's own files are all there
+
+
+class _TwoPartError(Exception):
+    """An exception that pickle cannot rebuild (its constructor takes two arguments)."""
+
+    def __init__(self, a, b):
+        super().__init__(f"{a} and {b}")
+
+
+def test_a_hooks_failure_outside_a_write_comes_back_with_its_text(tmp_path):
+    """Hooks that fail in their process outside any ``writing(...)`` (here with an exception pickle
+    cannot rebuild) stop the run with that failure's text, and their log lines reach the run's
+    log first."""
+    import os
+
+    from sphlab.io.background import OutputHooks
+    from sphlab.simulation import Simulation
+
+    class Failing(OutputHooks):
+        in_process = True
+
+        def after_run(self, run_dir, wait, writing, log):
+            log(f"after the run in {os.getpid()}")
+            raise _TwoPartError("this", "that")
+
+    lines: list[str] = []
+    case = sphlab.load_case("plate", overrides={"geometry.np": 8, "time.t_end": 0.001, "time.dt": 1e-5,
+                                                "output.plots": False})
+    with pytest.raises(RuntimeError, match="_TwoPartError: this and that"):
+        Simulation(case, tmp_path / "run", log=lines.append, outputs=Failing()).run()
+    (line,) = [line for line in lines if line.startswith("after the run in ")]
+    assert int(line.split()[-1]) != os.getpid()
+    assert _children() == []

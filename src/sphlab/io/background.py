@@ -58,7 +58,7 @@ class OutputHooks:
     checkpoints, probes and summary only."""
 
     wants_fields = False  # on_snapshot needs the snapshot's arrays (a copy taken on the run's thread)
-    in_process = False  # the hooks may run in a child process (HooksProcess): they hold no state the run reads
+    in_process = False  # the hooks may run in child processes (HooksProcesses): they hold no state the run reads
 
     def parts(self) -> list["OutputHooks"]:
         """Parts of these hooks that need nothing of each other (each may run in a process of its
@@ -66,18 +66,19 @@ class OutputHooks:
         return [self]
 
     def on_start(self) -> None:
-        """On the output thread, once the run's first compiled call has returned (e.g. load the
-        plotting library)."""
+        """Where the hooks run (their process, or the output thread once the run's first compiled
+        call has returned): e.g. load the plotting library."""
 
     def on_snapshot(self, path: Path, index: int, t: float, fields: dict | None) -> None:
-        """On the output thread, after snapshot ``index`` (time ``t``) is written to ``path``. An
-        exception here is raised by :meth:`BackgroundOutputs.wait`."""
+        """Where the hooks run, after snapshot ``index`` (time ``t``) is written to ``path``. An
+        exception here is raised by the ``wait`` that :meth:`after_run` is given."""
 
     def after_run(self, run_dir: Path, wait: Callable[[], None], writing: Callable, log: Callable[[str], None]) -> None:
         """On the run's thread, at the end of a run that finished (its summary is written):
         ``wait()`` waits for the output jobs (raising the first error of the hooks' own jobs),
         ``writing(what)`` is the context that turns a failed write of ``what`` into the run's
         one-line error, ``log`` prints a line."""
+
 
 OUTPUT_PROCESS = True
 """Run the hooks that allow it (``OutputHooks.in_process``) in a forked child process, where the
@@ -88,8 +89,7 @@ output thread."""
 def hooks_for_run(hooks: OutputHooks) -> OutputHooks:
     """The hooks a run calls: ``hooks`` in child processes, one per part (:class:`HooksProcesses`),
     where they allow it and the process can be forked, else ``hooks`` themselves (on the output
-    thread). A fork
-    copies the hooks as they are, with no pickling and no second import of the package; it is
+    thread). A fork copies the hooks as they are, with no pickling and no second import of the package; it is
     unsafe where another Python thread may hold a lock (a Dask worker, a notebook's kernel), so
     those runs keep the thread."""
     if (OUTPUT_PROCESS and hooks.in_process and sys.platform.startswith("linux")
@@ -138,7 +138,7 @@ class HooksProcess:
         with self._lock:
             try:
                 self._conn.send(message)
-            except (BrokenPipeError, ConnectionResetError, OSError):  # the child is gone: after_run says so
+            except OSError:  # the child is gone (a broken pipe): its end of the run says so
                 pass
 
     def on_snapshot(self, path: Path, index: int, t: float) -> None:

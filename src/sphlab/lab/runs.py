@@ -18,6 +18,7 @@ gives the same bits as the same case run with ``sphlab run``.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import queue
 import threading
 import time
@@ -58,7 +59,6 @@ lost its core, stepped 3.8-3.9 s against 3.3-3.5 s on one thread (1.7 s on two w
 def run_threads() -> str | None:
     """``SPHLAB_THREADS`` for a lab run: "1" where the machine has no core to spare for the page
     (:data:`PAGE_CORES`), else None (the run's own choice, or what the user set)."""
-    import os
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return "1" if cores <= 1 + PAGE_CORES else None
 
@@ -268,7 +268,6 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
     """The body of a lab run's process: the case rebuilt from its resolved values, run to its end
     (or until stopped), each frame put on ``frames`` (dropped when the page is behind), and last
     how it ended."""
-    import os
     import signal
 
     from ..cases import load_case
