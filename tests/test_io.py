@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import threading
 from pathlib import Path
 
 import h5py
@@ -388,16 +389,19 @@ def test_a_failure_in_the_hooks_process_is_the_runs_one_line_error(tmp_path, mon
     assert len(list_snapshots(tmp_path / "dead")) == 5  # the run's own files are all there
 
 
-class _TwoPartError(Exception):
-    """An exception that pickle cannot rebuild (its constructor takes two arguments)."""
+class _UnpicklableError(Exception):
+    """An exception that pickle cannot send, with or without tblib's exception pickling (which
+    importing Dask's ``distributed`` installs for every exception class defined by then, as in
+    the whole suite, and which rebuilds exceptions that plain pickle cannot): it holds a lock."""
 
-    def __init__(self, a, b):
-        super().__init__(f"{a} and {b}")
+    def __init__(self, text):
+        super().__init__(text)
+        self.lock = threading.Lock()
 
 
 def test_a_hooks_failure_outside_a_write_comes_back_with_its_text(tmp_path):
     """Hooks that fail in their process outside any ``writing(...)`` (here with an exception pickle
-    cannot rebuild) stop the run with that failure's text, and their log lines reach the run's
+    cannot send) stop the run with that failure's text, and their log lines reach the run's
     log first."""
     import os
 
@@ -409,12 +413,12 @@ def test_a_hooks_failure_outside_a_write_comes_back_with_its_text(tmp_path):
 
         def after_run(self, run_dir, wait, writing, log):
             log(f"after the run in {os.getpid()}")
-            raise _TwoPartError("this", "that")
+            raise _UnpicklableError("this and that")
 
     lines: list[str] = []
     case = sphlab.load_case("plate", overrides={"geometry.np": 8, "time.t_end": 0.001, "time.dt": 1e-5,
                                                 "output.plots": False})
-    with pytest.raises(RuntimeError, match="_TwoPartError: this and that"):
+    with pytest.raises(RuntimeError, match="_UnpicklableError: this and that"):
         Simulation(case, tmp_path / "run", log=lines.append, outputs=Failing()).run()
     (line,) = [line for line in lines if line.startswith("after the run in ")]
     assert int(line.split()[-1]) != os.getpid()
