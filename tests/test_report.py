@@ -114,6 +114,44 @@ def test_a_painted_particle_is_a_disc_one_spacing_across(run_dir):
         assert painted.sum() == len(painter.stamp) == (side * side if side <= 3 else painted.sum())
 
 
+@pytest.mark.parametrize("frame", ["dam break", "square"])
+def test_a_particle_panel_keeps_its_labels_and_colour_bar_inside_and_apart(run_dir, frame):
+    """The particle panels (the animation's frames and the dam break's fields figure) are laid out
+    at fixed margins, not by Matplotlib's layout: every text (ticks, axis labels, title, the colour
+    bar's ticks and label) lies inside the picture, the colour bar beside the axes and clear of
+    their tick labels, at 72 and 120 dpi, for the dam break's wide tank and for a square frame
+    (the plate, the tank). Fails with a margin too small for the labels (e.g. PANEL_LEFT = 0.3)."""
+    import numpy as np
+    from sphlab.io.snapshots import read_snapshot
+    from sphlab.particles import FLUID, VIRTUAL
+    if frame == "dam break":
+        params, summary = run_folder.load_run(run_dir)
+        params = dict(params, case="dambreak")
+        fields = read_snapshot(run_folder.snapshot_times(run_dir)[0][-1])[2]
+    else:  # a square of water inside a ring of walls, in a case of no frame of its own
+        grid = np.stack(np.meshgrid(np.linspace(-0.1, 1.1, 25), np.linspace(-0.1, 1.1, 25)), -1).reshape(-1, 2)
+        inside = (grid > 0.0).all(axis=1) & (grid < 1.0).all(axis=1)
+        params, summary = {"case": ""}, {"info": {"dx": 0.05}}
+        fields = {"x": grid, "kind": np.where(inside, FLUID, VIRTUAL), "v": np.zeros_like(grid),
+                  "p": np.linspace(0.0, 9000.0, len(grid))}
+    for dpi in (72, 120):
+        for field in ("speed", "p"):
+            painter = animation.particle_panel(params, summary, fields, field, (0.0, 12345.0), dpi=dpi,
+                                               title="dambreak: pressure (Pa), t = 0.300 s")
+            fig = painter.figure
+            renderer = fig.canvas.get_renderer()
+            ax, cax = fig.axes
+            picture = fig.bbox
+            texts = [t for a in (ax, cax) for t in a.get_xticklabels() + a.get_yticklabels() if t.get_text()]
+            texts += [ax.xaxis.label, ax.yaxis.label, cax.yaxis.label, ax.title]
+            for text in texts:
+                box = text.get_window_extent(renderer)
+                assert (box.x0 >= picture.x0 - 0.5 and box.x1 <= picture.x1 + 0.5 and box.y0 >= picture.y0 - 0.5
+                        and box.y1 <= picture.y1 + 0.5), (frame, dpi, field, text.get_text(), box, picture)
+            bar = cax.get_window_extent(renderer)
+            assert ax.get_tightbbox(renderer).x1 < bar.x0 and ax.get_window_extent(renderer).x1 < bar.x0, (frame, dpi)
+
+
 @pytest.fixture()
 def copy_dir(run_dir, tmp_path) -> Path:
     """A copy of the tiny run to change (the module's run stays as the run left it)."""

@@ -142,21 +142,44 @@ def particle_panel(params: dict, summary: dict, fields: dict, field: str, limits
     dx = spacing(summary, fields["x"][fluid0])
     xlim, ylim = frame_limits(params, case, fields["x"], dx)
     aspect = (ylim[1] - ylim[0]) / max(xlim[1] - xlim[0], 1e-30)
-    fig = Figure(figsize=(width, float(np.clip(width * aspect * 0.85 + 0.9, 2.4, width))), dpi=dpi,
-                 layout="constrained")
+    height = float(np.clip(width * aspect * 0.85 + 0.9, 2.4, width))
+    fig = Figure(figsize=(width, height), dpi=dpi)
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
+    ax, cax = fixed_panel_axes(fig, width, height, aspect)
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     cmap = "inferno" if field == "T" else "plasma" if field == "speed" else "viridis"
     sc = scatter_particles(ax, fields, field, field_label(field), cmap=cmap, vmin=limits[0], vmax=limits[1], dx=dx,
-                           marker=presentation(case).marker)
+                           marker=presentation(case).marker, cax=cax)
     title_artist = ax.set_title(title)
     colour = title_artist.get_color()
     sc.set_visible(False)  # painted by the painter, over the background drawn here
     title_artist.set_color("none")  # (a title with no colour keeps its room in the layout)
-    fig.canvas.draw()  # the layout and the background, once
+    fig.canvas.draw()  # the background, once
     return FramePainter(fig, ax, sc, title_artist, dx, colour)
+
+
+# the fixed margins of a particle panel (inches): tick labels and axis label on the left and at
+# the bottom, the title on top, the colour bar with its ticks and label on the right
+PANEL_LEFT, PANEL_BOTTOM, PANEL_TOP = 0.78, 0.52, 0.36
+PANEL_BAR_PAD, PANEL_BAR_WIDTH, PANEL_BAR_ROOM = 0.14, 0.14, 0.95
+
+
+def fixed_panel_axes(fig, width: float, height: float, aspect: float):
+    """The axes of a particle panel (``aspect``: the frame's height over its width, drawn at
+    equal scales) and of its colour bar, placed at fixed margins instead of by Matplotlib's
+    constrained layout, which took half of the panel's drawing (0.09 of 0.17 s at 120 dpi)."""
+    room_w = width - PANEL_LEFT - PANEL_BAR_PAD - PANEL_BAR_WIDTH - PANEL_BAR_ROOM
+    room_h = height - PANEL_BOTTOM - PANEL_TOP
+    w = max(min(room_w, room_h / max(aspect, 1e-30)), 0.1)
+    h = max(w * aspect, 0.1)
+    left = PANEL_LEFT + 0.5 * (room_w - w)  # the panel and its colour bar centred
+    bottom = PANEL_BOTTOM + 0.5 * (room_h - h)
+    ax = fig.add_axes((left / width, bottom / height, w / width, h / height))
+    bar_h = min(room_h, max(h, 1.5))  # (a short one would show one or two ticks)
+    cax = fig.add_axes(((left + w + PANEL_BAR_PAD) / width, (bottom + 0.5 * (h - bar_h)) / height,
+                        PANEL_BAR_WIDTH / width, bar_h / height))
+    return ax, cax
 
 
 class FramePainter:
@@ -169,6 +192,7 @@ class FramePainter:
         from matplotlib import font_manager
         from matplotlib.colors import to_rgb
         from PIL import ImageFont
+        self.figure = fig  # (drawn: its artists say where each thing lies)
         self.background = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
         self.height = self.background.shape[0]
         self.to_pixels = ax.transData.frozen()  # data -> display (origin at the bottom left)

@@ -144,9 +144,10 @@ def marker_area(ax, dx: float) -> float:
 
 
 def scatter_particles(ax, fields, field: str, label: str, cmap="viridis", vmin=None, vmax=None, s=None, dx=None,
-             colorbar=True, marker="o"):
+             colorbar=True, marker="o", cax=None):
     """Particles coloured by a field; walls (kind != fluid) in grey. ``s`` (points²) or ``dx``
-    (m, the particle spacing: markers one spacing across) set the marker size."""
+    (m, the particle spacing: markers one spacing across) set the marker size. ``cax``: the axes
+    of the colour bar (else it takes room from ``ax``)."""
     fluid = fields["kind"] == FLUID
     x = fields["x"]
     values = field_values(fields, field)[fluid]
@@ -162,7 +163,10 @@ def scatter_particles(ax, fields, field: str, label: str, cmap="viridis", vmin=N
         if vmin is not None and vmax is not None and values.size:
             extend = {(False, False): "neither", (True, False): "min", (False, True): "max",
                       (True, True): "both"}[(bool(values.min() < vmin), bool(values.max() > vmax))]
-        ax.figure.colorbar(sc, ax=ax, label=label, shrink=0.8, extend=extend)
+        if cax is not None:
+            ax.figure.colorbar(sc, cax=cax, label=label, extend=extend)
+        else:
+            ax.figure.colorbar(sc, ax=ax, label=label, shrink=0.8, extend=extend)
     if s is None and dx is not None:
         area = marker_area(ax, dx)
         sc.set_sizes([area])

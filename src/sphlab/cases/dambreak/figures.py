@@ -35,8 +35,9 @@ def figures(run_dir: Path) -> list[Path]:
     wanted = [t for t in (0.1, 0.2, 0.3) if len(times) and t <= times[-1] + 1e-9] or [float(times[-1])]
     rows = [read_snapshot(snaps[int(np.argmin(np.abs(times - tw)))]) for tw in wanted]
     # one colour scale per column, so that the rows compare: each panel is painted from the arrays
-    # into a background Matplotlib draws once per column (post.animation.particle_panel), 0.4 s
-    # for the figure instead of 1.1-1.3 s for six panels of Matplotlib scatters
+    # into a background Matplotlib draws once per column, at fixed margins
+    # (post.animation.particle_panel): 0.46 s for the figure instead of 1.1-1.3 s for six panels
+    # of Matplotlib scatters
     fluid_masks = [(f["kind"] == FLUID, f) for _, _, f in rows]
     pmax = max(float(np.percentile(f["p"][fl], 99)) if fl.any() else 0.0 for fl, f in fluid_masks) or 1.0
     vmax = max(float(field_values(f, "speed")[fl].max()) if fl.any() else 0.0 for fl, f in fluid_masks) or 1.0
