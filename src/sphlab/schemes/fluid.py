@@ -65,19 +65,21 @@ def neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, only_kind,
     count = 0
     xa0 = x[a, 0]
     xa1 = x[a, 1]
+    by_kind = only_kind >= 0 or skip_kind >= 0  # (a constant where the passes call this)
     for dj in range(-REACH, REACH + 1):
         lo, hi = block_row(cell_start, cell[a], nx, dj)
-        # the row as slices, read from index 0 up: Numba then emits no negative-index wraparound
-        # per load (as it must for x[b] with b = lo .. hi - 1): 12.3 -> 7.6 ms on the 1e5 block, one thread
-        x_row = x[lo:hi]
-        kind_row = kind[lo:hi]
-        for k in range(hi - lo):
-            rx = xa0 - x_row[k, 0]
-            ry = xa1 - x_row[k, 1]
+        # the candidates by an unsigned index: Numba then emits no negative-index wraparound per
+        # load (as it must for a signed one), and no array view per row (as slices cost); the
+        # particle kinds are read only where a kind is asked for. The filter alone on the 1e5
+        # block, one thread: 10.1 ms (row slices, kinds read) -> 9.3 (unsigned) -> 7.5 (no kind read)
+        for b in range(np.uint64(lo), np.uint64(hi)):
+            rx = xa0 - x[b, 0]
+            ry = xa1 - x[b, 1]
             r2 = rx * rx + ry * ry
             keep = (r2 < support2) & ((r2 != 0.0) | with_self)
-            keep = keep & ((only_kind < 0) | (kind_row[k] == only_kind)) & (kind_row[k] != skip_kind)
-            near[count] = lo + k
+            if by_kind:
+                keep = keep & ((only_kind < 0) | (kind[b] == only_kind)) & (kind[b] != skip_kind)
+            near[count] = b
             count += 1 if keep else 0
     return count
 
