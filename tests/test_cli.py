@@ -171,6 +171,27 @@ def test_console_script_lists_cases():
     assert {line.split()[0] for line in proc.stdout.splitlines()} == {"plate", "tank", "dambreak"}
 
 
+def test_the_command_prints_the_result_then_where_the_report_is(tmp_path):
+    """``sphlab run`` (the console entry point, in its own interpreter) prints the result as soon
+    as the solver has written it, and last, once the figures and report are made, where the
+    report is; it exits 0. Fails when the report line is missing or comes first, or when the
+    entry point drops main's exit code (the second run, a bad kernel, must exit 2)."""
+    out = tmp_path / "run"
+    command = [sys.executable, "-c", "from sphlab.cli import console; console()"]
+    tiny = TINY_PLATE[:-2]  # (without "--set output.plots=false": with its figure and report)
+    proc = subprocess.run([*command, "run", "plate", "-o", str(out), "--quiet", *tiny], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("plate: 1000 steps"), lines
+    assert any(line.startswith("  max_abs_error = ") for line in lines[1:-1]), lines
+    assert lines[-1].startswith(f"  report: {out / 'report.html'} (the outputs after the solver: "), lines
+    assert (out / "report.html").is_file()
+    bad = subprocess.run([*command, "run", "plate", "-o", str(tmp_path / "bad"), "--set", "physics.kernel=foo"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stdout == ""
+
+
 # -- listing cases --------------------------------------------------------------------------------
 
 def test_cases_lists_the_builtin_cases(capsys):

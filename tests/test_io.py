@@ -389,6 +389,27 @@ def test_a_failure_in_the_hooks_process_is_the_runs_one_line_error(tmp_path, mon
     assert len(list_snapshots(tmp_path / "dead")) == 5  # the run's own files are all there
 
 
+def test_the_result_is_given_before_the_outputs_are_made(tmp_path):
+    """``Simulation.on_result`` is called once the summary is written and before the outputs'
+    end of run (figures, animation, report), so that a command can show the result at once.
+    Fails when it is called after the outputs, or not at all."""
+    from sphlab.io.background import OutputHooks
+    from sphlab.simulation import Simulation
+
+    order = []
+
+    class Recording(OutputHooks):
+        def after_run(self, run_dir, wait, writing, log):
+            order.append(("outputs", (run_dir / "summary.json").is_file()))
+
+    case = sphlab.load_case("plate", overrides={"geometry.np": 8, "time.t_end": 0.001, "time.dt": 1e-5,
+                                                "output.plots": False})
+    sim = Simulation(case, tmp_path / "run", progress=False, outputs=Recording())
+    sim.on_result = lambda result: order.append(("result", result.summary["status"], result.run_dir))
+    sim.run()
+    assert order == [("result", "ok", tmp_path / "run"), ("outputs", True)]
+
+
 class _UnpicklableError(Exception):
     """An exception that pickle cannot send, with or without tblib's exception pickling (which
     importing Dask's ``distributed`` installs for every exception class defined by then, as in

@@ -52,6 +52,26 @@ def cmd_cases(args) -> int:
     return EXIT_OK
 
 
+def _result_then_outputs(run) -> None:
+    """``run(show)``, printing the result (steps, wall time, metrics) as soon as the solver has
+    written it, while the figures, animation and report are still being made, and then where the
+    report is."""
+    import time
+    shown = []
+
+    def show(result) -> None:
+        _print_metrics(result)
+        sys.stdout.flush()
+        shown.append(time.perf_counter())
+
+    result = run(show)
+    if not shown:  # (a finished run, not run again)
+        _print_metrics(result)
+    report = Path(result.run_dir) / "report.html"
+    if shown and report.is_file():
+        print(f"  report: {report} (the outputs after the solver: {time.perf_counter() - shown[0]:.2f} s)")
+
+
 def _print_metrics(result) -> None:
     s = result.summary
     print(f"{s['case']}: {s['steps']} steps to t = {s['t_end']:.6g} s in {s['wall_s']:.2f} s; "
@@ -82,15 +102,13 @@ def cmd_run(args) -> int:
             from .config import CaseError
             raise CaseError("-o needs a folder name (an empty name would mean the current folder)")
         _check_output(Path(args.output))
-    result = run(case, args.output, progress=not args.quiet)
-    _print_metrics(result)
+    _result_then_outputs(lambda show: run(case, args.output, progress=not args.quiet, on_result=show))
     return EXIT_OK
 
 
 def cmd_resume(args) -> int:
     from .runner import resume
-    result = resume(args.dir, progress=not args.quiet)
-    _print_metrics(result)
+    _result_then_outputs(lambda show: resume(args.dir, progress=not args.quiet, on_result=show))
     return EXIT_OK
 
 
@@ -379,5 +397,18 @@ def main(argv=None) -> int:
         return EXIT_FAILED
 
 
+def console() -> None:
+    """The ``sphlab`` command: :func:`main`, then out without Python's last garbage collection.
+
+    At exit Python collects every object once more, and a run leaves many: Numba's typing and
+    compiled-code objects. That collection took 0.3 s after a 4 s dam-break run, and nothing
+    needs it: by then every file of the run is written and closed. ``gc.freeze()`` moves the
+    objects out of its reach (the collection at exit skips frozen objects)."""
+    import gc
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

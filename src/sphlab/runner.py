@@ -18,15 +18,19 @@ def simulation_for(case: Case, out: str | Path | None = None, *, progress: bool 
     return Simulation(case, run_dir, progress=progress, log=log, outputs=CaseOutputs(case, run_dir))
 
 
-def run(case: Case, out: str | Path | None = None, *, progress: bool = False, log=None) -> Result:
+def run(case: Case, out: str | Path | None = None, *, progress: bool = False, log=None, on_result=None) -> Result:
     """Run a case into the folder ``out`` (default ``runs/<case>-<timestamp>``): snapshots,
-    probes, summary, and the outputs its ``output.*`` keys ask for."""
-    return simulation_for(case, out, progress=progress, log=log).run()
+    probes, summary, and the outputs its ``output.*`` keys ask for. ``on_result(result)``: called
+    as soon as the summary is written, before those outputs."""
+    sim = simulation_for(case, out, progress=progress, log=log)
+    sim.on_result = on_result
+    return sim.run()
 
 
-def resume(run_dir: str | Path, *, progress: bool = False, log=None) -> Result:
+def resume(run_dir: str | Path, *, progress: bool = False, log=None, on_result=None) -> Result:
     """Continue the run in ``run_dir`` from its newest checkpoint to the end; the summary is the
-    one an uninterrupted run writes (its wall times add up the sessions).
+    one an uninterrupted run writes (its wall times add up the sessions); ``on_result``: as for
+    :func:`run`.
 
     A run that already finished (summary status "ok") is not run again: its result is returned.
     """
@@ -34,7 +38,9 @@ def resume(run_dir: str | Path, *, progress: bool = False, log=None) -> Result:
     summary = read_summary(run_dir)
     if summary.get("status") == "ok":
         return Result(run_dir, summary, load_case(run_dir / "case.toml"))
-    return resumed_simulation(run_dir, progress=progress, log=log).run()
+    sim = resumed_simulation(run_dir, progress=progress, log=log)
+    sim.on_result = on_result
+    return sim.run()
 
 
 def resumed_simulation(run_dir: str | Path, *, progress: bool = False, log=None) -> Simulation:

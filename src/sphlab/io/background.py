@@ -22,6 +22,7 @@ the default dam break (2 cores), the solver stepped 2.6-3.0 s with the hooks on 
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 import pickle
@@ -122,6 +123,9 @@ class HooksProcess:
             self.pid = os.fork()
         if self.pid == 0:  # the child: the hooks, then out without the parent's exit handlers
             code = 1
+            # the objects the child inherits (Numba's, many) out of its garbage collections: they
+            # were walked once per full collection and their pages copied (about 0.1 s of CPU)
+            gc.freeze()
             try:
                 for conn in others:
                     conn.close()
