@@ -16,6 +16,8 @@ Sections (``--only``):
   step, particle-steps and pair interactions per second (:mod:`benchmarks.step`);
 * ``search``: neighbour search alone, direct and grid (:mod:`benchmarks.search`);
 * ``compile``: JIT compile time on a cold cache and start-up on a warm one (:mod:`benchmarks.startup`);
+* ``run``: the default ``sphlab run dambreak`` with its outputs, as a user runs it: solver time,
+  time to the result, the whole command and their ratios (:mod:`benchmarks.whole`);
 * ``memory``: peak resident memory per particle at 1e6 particles (:mod:`benchmarks.memory`);
 * ``peers``: sphlab's default dam break beside PySPH's WCSPH scheme on the same particles and
   constants, alternating runs in fresh processes, with the same thread count (``--threads``,
@@ -37,7 +39,7 @@ import sys
 import time
 from pathlib import Path
 
-SECTIONS = ("cases", "step", "search", "compile", "memory", "peers", "lab")
+SECTIONS = ("cases", "step", "search", "compile", "run", "memory", "peers", "lab")
 
 
 def _int_list(text: str) -> list[int]:
@@ -94,7 +96,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m benchmarks") -> i
     if args.repeat < 1:
         print("benchmarks: error: --repeat must be at least 1", file=sys.stderr)
         return 2
-    from . import cases, lab, memory, peers, search, startup, step
+    from . import cases, lab, memory, peers, search, startup, step, whole
     from .common import RESULTS_DIR, describe_machine, format_table, log, machine_info, threading_layer, write_json
 
     bad = [i for i in args.integrators if i not in step.EVALUATIONS]
@@ -106,7 +108,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m benchmarks") -> i
         import numba
         numba.set_num_threads(args.threads)
     runners = {"cases": cases.run, "step": step.run, "search": search.run, "compile": startup.run,
-               "memory": memory.run, "peers": peers.run, "lab": lab.run}
+               "run": whole.run, "memory": memory.run, "peers": peers.run, "lab": lab.run}
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out = Path(args.output) if args.output else RESULTS_DIR / f"{stamp}.json"
     machine = machine_info()
