@@ -192,6 +192,24 @@ def test_the_command_prints_the_result_then_where_the_report_is(tmp_path):
     assert bad.returncode == 2 and bad.stdout == ""
 
 
+def test_a_run_whose_output_nobody_reads_still_makes_its_outputs(tmp_path):
+    """``sphlab run ... | head -1`` style: standard output is a pipe whose reader is gone before the
+    result is printed. The run still makes its figures and report, exits 0 and writes nothing on
+    stderr. Fails when the broken pipe at the result stops the run before its outputs."""
+    import os
+    out = tmp_path / "run"
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # nobody reads
+    try:
+        proc = subprocess.run([sys.executable, "-c", "from sphlab.cli import console; console()", "run", "plate",
+                               "-o", str(out), "--quiet", *TINY_PLATE[:-2]], stdout=write_end,
+                              stderr=subprocess.PIPE, text=True, timeout=600)
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert (out / "report.html").is_file() and (out / "summary.json").is_file()
+
+
 # -- listing cases --------------------------------------------------------------------------------
 
 def test_cases_lists_the_builtin_cases(capsys):

@@ -60,8 +60,11 @@ def _result_then_outputs(run) -> None:
     shown = []
 
     def show(result) -> None:
-        _print_metrics(result)
-        sys.stdout.flush()
+        try:
+            _print_metrics(result)
+            sys.stdout.flush()
+        except BrokenPipeError:  # piped into e.g. `head`, which closed early: the outputs are still made
+            _stdout_to_devnull()
         shown.append(time.perf_counter())
 
     result = run(show)
@@ -70,6 +73,20 @@ def _result_then_outputs(run) -> None:
     report = Path(result.run_dir) / "report.html"
     if shown and report.is_file():
         print(f"  report: {report} (the outputs after the solver: {time.perf_counter() - shown[0]:.2f} s)")
+
+
+def _stdout_to_devnull() -> None:
+    """Standard output into /dev/null (its reader is gone): later prints, and the flush at exit,
+    then write nowhere instead of failing."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
 
 
 def _print_metrics(result) -> None:
@@ -381,10 +398,7 @@ def main(argv=None) -> int:
         print(f"sphlab: {_one_line(exc)}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:  # output piped into e.g. `head`, which closed early
-        try:
-            sys.stdout = open(os.devnull, "w")
-        except OSError:
-            pass
+        _stdout_to_devnull()
         return EXIT_OK
     except KeyboardInterrupt:
         print("sphlab: interrupted", file=sys.stderr)
