@@ -16,7 +16,7 @@ Sections (``--only``):
   step, particle-steps and pair interactions per second (:mod:`benchmarks.step`);
 * ``search``: neighbour search alone, direct and grid (:mod:`benchmarks.search`);
 * ``compile``: JIT compile time on a cold cache and start-up on a warm one (:mod:`benchmarks.startup`);
-* ``run``: the default ``sphlab run dambreak`` with its outputs, as a user runs it: solver time,
+* ``whole``: the default ``sphlab run dambreak`` with its outputs, as a user runs it: solver time,
   time to the result, the whole command and their ratios (:mod:`benchmarks.whole`);
 * ``memory``: peak resident memory per particle at 1e6 particles (:mod:`benchmarks.memory`);
 * ``peers``: sphlab's default dam break beside PySPH's WCSPH scheme on the same particles and
@@ -39,7 +39,7 @@ import sys
 import time
 from pathlib import Path
 
-SECTIONS = ("cases", "step", "search", "compile", "run", "memory", "peers", "lab")
+SECTIONS = ("cases", "step", "search", "compile", "whole", "memory", "peers", "lab")
 
 
 def _int_list(text: str) -> list[int]:
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m benchmarks") -> i
         import numba
         numba.set_num_threads(args.threads)
     runners = {"cases": cases.run, "step": step.run, "search": search.run, "compile": startup.run,
-               "run": whole.run, "memory": memory.run, "peers": peers.run, "lab": lab.run}
+               "whole": whole.run, "memory": memory.run, "peers": peers.run, "lab": lab.run}
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out = Path(args.output) if args.output else RESULTS_DIR / f"{stamp}.json"
     machine = machine_info()

@@ -51,19 +51,19 @@ def run(args) -> list[dict[str, Any]]:
     runs: list[dict[str, float]] = []
     with tempfile.TemporaryDirectory(prefix="sphlab-bench-run-") as tmp:
         tmp = Path(tmp)
-        log("run: warm-up (loads, or compiles, the kernels)")
+        log("whole: warm-up (loads, or compiles, the kernels)")
         run_once(tmp / "warm-up")
         for k in range(args.repeat):
-            log(f"run: {k + 1}/{args.repeat}")
+            log(f"whole: {k + 1}/{args.repeat}")
             runs.append(run_once(tmp / f"run-{k}"))
     note = f"`sphlab {' '.join(COMMAND)}` ({runs[0]['steps']} steps) in a fresh process, warm cache, default outputs"
-    rows = [make_row("run", "dam break", "solver (stepping)", "s", [r["stepping_s"] for r in runs], note=note),
-            make_row("run", "dam break", "solver (wall)", "s", [r["wall_s"] for r in runs],
+    rows = [make_row("whole", "dam break", "solver (stepping)", "s", [r["stepping_s"] for r in runs], note=note),
+            make_row("whole", "dam break", "solver (wall)", "s", [r["wall_s"] for r in runs],
                      note="set-up (kernel load, first snapshot) and the loop"),
-            make_row("run", "dam break", "to the result", "s", [r["to_result_s"] for r in runs],
+            make_row("whole", "dam break", "to the result", "s", [r["to_result_s"] for r in runs],
                      note="launch to the first line on stdout (printed before the figures and report)"),
-            make_row("run", "dam break", "whole command", "s", [r["whole_s"] for r in runs],
+            make_row("whole", "dam break", "whole command", "s", [r["whole_s"] for r in runs],
                      note="to exit, every output made"),
-            make_row("run", "dam break", "whole / stepping", "x", [r["whole_s"] / r["stepping_s"] for r in runs]),
-            make_row("run", "dam break", "whole / wall", "x", [r["whole_s"] / r["wall_s"] for r in runs])]
+            make_row("whole", "dam break", "whole / stepping", "x", [r["whole_s"] / r["stepping_s"] for r in runs]),
+            make_row("whole", "dam break", "whole / wall", "x", [r["whole_s"] / r["wall_s"] for r in runs])]
     return rows

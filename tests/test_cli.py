@@ -18,7 +18,9 @@ from sphlab.cli import main
 from sphlab.io.snapshots import list_snapshots, read_snapshot
 
 KERNEL_NAMES = ("cubic_spline", "lucy_quartic", "new_quartic", "quintic_spline", "wendland_c2")
-TINY_PLATE = ["--set", "geometry.np=10", "--set", "time.t_end=0.01", "--set", "time.dt=1e-5", "--set", "output.plots=false"]
+TINY_PLATE_PLOTTED = ["--set", "geometry.np=10", "--set", "time.t_end=0.01", "--set", "time.dt=1e-5"]
+TINY_PLATE = [*TINY_PLATE_PLOTTED, "--set", "output.plots=false"]
+CONSOLE = [sys.executable, "-c", "from sphlab.cli import console; console()"]  # the sphlab command's entry point
 
 
 def run_cli(argv, capsys):
@@ -177,17 +179,15 @@ def test_the_command_prints_the_result_then_where_the_report_is(tmp_path):
     report is; it exits 0. Fails when the report line is missing or comes first, or when the
     entry point drops main's exit code (the second run, a bad kernel, must exit 2)."""
     out = tmp_path / "run"
-    command = [sys.executable, "-c", "from sphlab.cli import console; console()"]
-    tiny = TINY_PLATE[:-2]  # (without "--set output.plots=false": with its figure and report)
-    proc = subprocess.run([*command, "run", "plate", "-o", str(out), "--quiet", *tiny], capture_output=True,
-                          text=True, timeout=600)
+    proc = subprocess.run([*CONSOLE, "run", "plate", "-o", str(out), "--quiet", *TINY_PLATE_PLOTTED],
+                          capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     assert lines[0].startswith("plate: 1000 steps"), lines
     assert any(line.startswith("  max_abs_error = ") for line in lines[1:-1]), lines
     assert lines[-1].startswith(f"  report: {out / 'report.html'} (the outputs after the solver: "), lines
     assert (out / "report.html").is_file()
-    bad = subprocess.run([*command, "run", "plate", "-o", str(tmp_path / "bad"), "--set", "physics.kernel=foo"],
+    bad = subprocess.run([*CONSOLE, "run", "plate", "-o", str(tmp_path / "bad"), "--set", "physics.kernel=foo"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stdout == ""
 
@@ -195,18 +195,19 @@ def test_the_command_prints_the_result_then_where_the_report_is(tmp_path):
 def test_a_run_whose_output_nobody_reads_still_makes_its_outputs(tmp_path):
     """``sphlab run ... | head -1`` style: standard output is a pipe whose reader is gone before the
     result is printed. The run still makes its figures and report, exits 0 and writes nothing on
-    stderr. Fails when the broken pipe at the result stops the run before its outputs."""
+    stderr but perhaps its log (no traceback, no broken pipe). Fails when the broken pipe at the
+    result stops the run before its outputs."""
     import os
     out = tmp_path / "run"
     read_end, write_end = os.pipe()
     os.close(read_end)  # nobody reads
     try:
-        proc = subprocess.run([sys.executable, "-c", "from sphlab.cli import console; console()", "run", "plate",
-                               "-o", str(out), "--quiet", *TINY_PLATE[:-2]], stdout=write_end,
-                              stderr=subprocess.PIPE, text=True, timeout=600)
+        proc = subprocess.run([*CONSOLE, "run", "plate", "-o", str(out), "--quiet", *TINY_PLATE_PLOTTED],
+                              stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=600)
     finally:
         os.close(write_end)
-    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr and "error" not in proc.stderr
     assert (out / "report.html").is_file() and (out / "summary.json").is_file()
 
 

@@ -391,8 +391,9 @@ def test_a_failure_in_the_hooks_process_is_the_runs_one_line_error(tmp_path, mon
 
 def test_the_result_is_given_before_the_outputs_are_made(tmp_path):
     """``Simulation.on_result`` is called once the summary is written and before the outputs'
-    end of run (figures, animation, report), so that a command can show the result at once.
-    Fails when it is called after the outputs, or not at all."""
+    end of run (figures, animation, report), so that a command can show the result at once; a
+    failure of the callback does not stop the outputs. Fails when it is called after the
+    outputs, or not at all, or when its failure drops them."""
     from sphlab.io.background import OutputHooks
     from sphlab.simulation import Simulation
 
@@ -408,6 +409,18 @@ def test_the_result_is_given_before_the_outputs_are_made(tmp_path):
     sim.on_result = lambda result: order.append(("result", result.summary["status"], result.run_dir))
     sim.run()
     assert order == [("result", "ok", tmp_path / "run"), ("outputs", True)]
+
+    # a failure to show the result (e.g. a full disk under stdout) is a warning: the outputs are still made
+    def failing(result):
+        raise OSError(28, "No space left on device")
+
+    order.clear()
+    lines: list[str] = []
+    sim = Simulation(case, tmp_path / "again", progress=False, log=lines.append, outputs=Recording())
+    sim.on_result = failing
+    assert sim.run().summary["status"] == "ok"
+    assert order == [("outputs", True)]
+    assert any(line.startswith("warning: the result could not be shown: OSError") for line in lines), lines
 
 
 class _UnpicklableError(Exception):

@@ -53,9 +53,10 @@ def cmd_cases(args) -> int:
 
 
 def _result_then_outputs(run) -> None:
-    """``run(show)``, printing the result (steps, wall time, metrics) as soon as the solver has
-    written it, while the figures, animation and report are still being made, and then where the
-    report is."""
+    """``run(show)``, printing the solver's result (steps, wall time, metrics) as soon as it is
+    written, while the figures, animation and report are still being made, and then, where the
+    run wrote a report, where it is. Should the outputs then fail, their one-line error follows
+    and the exit status (and the summary, then "failed") says so."""
     import time
     shown = []
 
@@ -63,16 +64,17 @@ def _result_then_outputs(run) -> None:
         try:
             _print_metrics(result)
             sys.stdout.flush()
-        except BrokenPipeError:  # piped into e.g. `head`, which closed early: the outputs are still made
+        except OSError:  # piped into e.g. `head`, which closed early, or a full disk: the outputs are still made
             _stdout_to_devnull()
-        shown.append(time.perf_counter())
+        shown.append((time.perf_counter(), time.time()))
 
     result = run(show)
     if not shown:  # (a finished run, not run again)
         _print_metrics(result)
+        return
     report = Path(result.run_dir) / "report.html"
-    if shown and report.is_file():
-        print(f"  report: {report} (the outputs after the solver: {time.perf_counter() - shown[0]:.2f} s)")
+    if report.is_file() and report.stat().st_mtime >= shown[0][1] - 1.0:  # (this run's, not an earlier one's)
+        print(f"  report: {report} (the outputs after the solver: {time.perf_counter() - shown[0][0]:.2f} s)")
 
 
 def _stdout_to_devnull() -> None:

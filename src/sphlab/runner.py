@@ -21,7 +21,7 @@ def simulation_for(case: Case, out: str | Path | None = None, *, progress: bool 
 def run(case: Case, out: str | Path | None = None, *, progress: bool = False, log=None, on_result=None) -> Result:
     """Run a case into the folder ``out`` (default ``runs/<case>-<timestamp>``): snapshots,
     probes, summary, and the outputs its ``output.*`` keys ask for. ``on_result(result)``: called
-    as soon as the summary is written, before those outputs."""
+    when the run has finished and written its summary, before those outputs."""
     sim = simulation_for(case, out, progress=progress, log=log)
     sim.on_result = on_result
     return sim.run()

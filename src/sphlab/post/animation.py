@@ -154,7 +154,7 @@ def particle_panel(params: dict, summary: dict, fields: dict, field: str, limits
     title_artist = ax.set_title(title)
     colour = title_artist.get_color()
     sc.set_visible(False)  # painted by the painter, over the background drawn here
-    title_artist.set_color("none")  # (a title with no colour keeps its room in the layout)
+    title_artist.set_color("none")  # (drawn in no colour: the painter writes the frame's own title there)
     fig.canvas.draw()  # the background, once
     return FramePainter(fig, ax, sc, title_artist, dx, colour)
 
@@ -168,7 +168,7 @@ PANEL_BAR_PAD, PANEL_BAR_WIDTH, PANEL_BAR_ROOM = 0.14, 0.14, 0.95
 def fixed_panel_axes(fig, width: float, height: float, aspect: float):
     """The axes of a particle panel (``aspect``: the frame's height over its width, drawn at
     equal scales) and of its colour bar, placed at fixed margins instead of by Matplotlib's
-    constrained layout, which took half of the panel's drawing (0.09 of 0.17 s at 120 dpi)."""
+    constrained layout: a panel at 120 dpi in 0.09 s instead of 0.20 s."""
     room_w = width - PANEL_LEFT - PANEL_BAR_PAD - PANEL_BAR_WIDTH - PANEL_BAR_ROOM
     room_h = height - PANEL_BOTTOM - PANEL_TOP
     w = max(min(room_w, room_h / max(aspect, 1e-30)), 0.1)

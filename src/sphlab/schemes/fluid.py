@@ -60,8 +60,8 @@ def neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, only_kind,
     very position) only ``with_self``.
 
     The first half of every pair loop: the candidates of the block of cells are filtered here
-    without a branch, so that the second half, the arithmetic, runs over the neighbours alone
-    and vectorises (:data:`sphlab._jit.VECTORISE`)."""
+    with no branch that depends on the candidate, so that the second half, the arithmetic, runs
+    over the neighbours alone and vectorises (:data:`sphlab._jit.VECTORISE`)."""
     count = 0
     xa0 = x[a, 0]
     xa1 = x[a, 1]

@@ -103,8 +103,8 @@ class Simulation:
         self.run_dir = Path(out) if out is not None else default_run_dir(case.name)
         self.progress = progress
         self.log = log or (lambda msg: print(msg, file=sys.stderr))
-        self.on_result: Callable[[Result], None] | None = None  # called once summary.json is written,
-        # before the outputs beyond the run's files (figures, report...): the result is there at once
+        self.on_result: Callable[[Result], None] | None = None  # called when a run that finished has
+        # written summary.json, before the outputs beyond its files (figures, report...): the result at once
         self.t = 0.0
         self.steps = 0
         self.status = "ok"
@@ -274,7 +274,10 @@ class Simulation:
         with self._writing(self.run_dir / "summary.json"):
             atomic_write_json(self.run_dir / "summary.json", self.summary)
         if ok and self.on_result is not None:
-            self.on_result(Result(self.run_dir, self.summary, self.case))
+            try:
+                self.on_result(Result(self.run_dir, self.summary, self.case))
+            except Exception as exc:  # the run's outputs are still made
+                self.log(f"warning: the result could not be shown: {exc.__class__.__name__}: {exc}")
         if ok:  # the outputs beyond the run's own files (figures, report...)
             self.snapshots.after_run(self._writing, self.log)
 
