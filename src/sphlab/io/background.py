@@ -80,6 +80,9 @@ class OutputHooks:
         ``writing(what)`` is the context that turns a failed write of ``what`` into the run's
         one-line error, ``log`` prints a line."""
 
+    def close(self) -> None:
+        """Once the run is over, whether it finished or not (e.g. end the hooks' processes)."""
+
 
 OUTPUT_PROCESS = True
 """Run the hooks that allow it (``OutputHooks.in_process``) in a forked child process, where the
@@ -90,9 +93,9 @@ output thread."""
 def hooks_for_run(hooks: OutputHooks) -> OutputHooks:
     """The hooks a run calls: ``hooks`` in child processes, one per part (:class:`HooksProcesses`),
     where they allow it and the process can be forked, else ``hooks`` themselves (on the output
-    thread). A fork copies the hooks as they are, with no pickling and no second import of the package; it is
-    unsafe where another Python thread may hold a lock (a Dask worker, a notebook's kernel), so
-    those runs keep the thread."""
+    thread). A fork copies the hooks as they are, with no pickling and no second import of the
+    package; it is unsafe where another Python thread may hold a lock (a Dask worker, a notebook's
+    kernel), so those runs keep the thread."""
     if (OUTPUT_PROCESS and hooks.in_process and sys.platform.startswith("linux")
             and threading.active_count() == 1):
         return HooksProcesses(hooks.parts())
@@ -110,7 +113,6 @@ class HooksProcess:
     def __init__(self, hooks: OutputHooks, others: tuple = ()):
         """``others``: the run's ends of the pipes of children forked before (closed in this one,
         so that each pipe ends when the run's process does)."""
-        self.hooks = hooks
         self._conn, child = multiprocessing.Pipe()
         sys.stdout.flush()  # (what is buffered would be written twice)
         sys.stderr.flush()
@@ -361,5 +363,4 @@ class BackgroundOutputs:
         """Finish the jobs (no snapshot is dropped), stop the thread and the hooks' processes."""
         self.start()
         self._pool.shutdown(wait=True)
-        if isinstance(self.hooks, HooksProcesses):
-            self.hooks.close()
+        self.hooks.close()

@@ -188,6 +188,7 @@ class LabPage:
             buttons.append(button)
         self.controls_holder = column()
         self.slots = {name: Slot(name, column(width=VIEW_WIDTH + 40)) for name in ("A", "B")}
+        self.comparison_plots: list = []  # (live plot, its figure) of the comparisons drawn
         self.comparisons = row()
         intro = Div(text="<h2 style='margin:4px 0'>sphlab lab</h2>Pick a case, change its values, press "
                          "<b>Run A</b>; change a value and press <b>Run B</b> to run the second one beside it. "
@@ -355,7 +356,7 @@ class LabPage:
 
     def comparisons_show(self, plots: list) -> bool:
         """Whether the comparisons drawn are those of ``plots`` (titles, axes and references)."""
-        drawn = [plot for plot, _ in getattr(self, "comparison_plots", [])]
+        drawn = [plot for plot, _ in self.comparison_plots]
         return len(drawn) == len(plots) and all(
             (a.title, a.x_label, a.y_label) == (b.title, b.x_label, b.y_label)
             and all(np.array_equal(u, v) for u, v in zip(a.reference, b.reference)) for a, b in zip(drawn, plots))
@@ -390,7 +391,7 @@ class LabPage:
     def attach_curves(self, slot: Slot) -> None:
         colour = RUN_COLOURS[slot.name]
         slot.curves = []
-        for k, (plot, fig) in enumerate(getattr(self, "comparison_plots", [])):
+        for k, (plot, fig) in enumerate(self.comparison_plots):
             run_source = ColumnDataSource(dict(x=[], y=[]), name=f"curve-{slot.name}-{k}")
             ref_source = ColumnDataSource(dict(x=[], y=[]), name=f"reference-{slot.name}-{k}")
             label = f"run {slot.name}"
