@@ -4,8 +4,13 @@ The block is the dam-break case scaled by its particle spacing: a square water c
 a = 0.114 m with n x n particles (dx = a / n), in a tank twice as long, with three layers of
 dummy wall particles (the default "modern" preset: Tait EOS, continuity with density diffusion,
 momentum with Monaghan artificial viscosity and laminar viscosity, Adami wall pressure, gravity,
-cell-linked list rebuilt by a counting sort at every evaluation). n is chosen so that fluid plus
-wall particles come close to the requested N.
+pair lists with a skin, built again with a counting sort by cell when a particle has moved half
+the skin). n is chosen so that fluid plus wall particles come close to the requested N.
+
+The block starts at rest, so that within the measured steps its pair lists are built again
+seldom (the note says how often). The default dam break builds them about every 11 steps over its
+whole run; the row "lists built every step" (skin 0) is the bound for a flow that would need new
+lists at each step.
 
 Each measurement starts from the initial state, with a fixed time step (the case's CFL
 estimate), after one warm-up call that loads the compiled kernels, and times
@@ -74,9 +79,12 @@ def count_pairs(case) -> int:
     return int(start[-1])
 
 
-def time_steps(case, steps: int, repeat: int) -> tuple[list[float], float, bool]:
-    """Seconds per step, ``repeat`` times, each from the initial state; (samples, dt, finite)."""
+def time_steps(case, steps: int, repeat: int, skin: float | None = None) -> tuple[list[float], float, bool, int]:
+    """Seconds per step, ``repeat`` times, each from the initial state, with the pair lists' skin
+    ``skin`` (None: the default); (samples, dt, finite, builds of the pair lists per run)."""
     scheme = case.scheme
+    if skin is not None:
+        scheme.params = scheme.params._replace(skin=skin)
     base = case.particles.copy()
     dt = float(scheme.stable_dt())
     p = base.copy()
@@ -93,7 +101,7 @@ def time_steps(case, steps: int, repeat: int) -> tuple[list[float], float, bool]
         elapsed = time.perf_counter() - t0
         samples.append(elapsed / max(int(done), 1))
         finite &= bool(np.all(np.isfinite(p.rho)) and np.all(np.isfinite(p.x)))
-    return samples, dt, finite
+    return samples, dt, finite, scheme.list_builds
 
 
 def run(args) -> list[dict[str, Any]]:
@@ -111,15 +119,20 @@ def run(args) -> list[dict[str, Any]]:
             evals = EVALUATIONS[integrator]
             log(f"step: {integrator}, {side} x {side} fluid + {n - counts['fluid']} wall = {n} particles, "
                 f"{steps} steps x {args.repeat}")
-            samples, dt, finite = time_steps(case, steps, args.repeat)
+            samples, dt, finite, builds = time_steps(case, steps, args.repeat)
             bench = f"{integrator} N~{size_label(n_target)}"
             role = ("one step = one rate evaluation" if evals == 1 else f"{evals} rate evaluations per step") + (
                 " (the fluid cases' default)" if integrator == "predictor_corrector" else "")
             note = (f"{counts['fluid']} fluid, {n - counts['fluid']} wall; {steps} steps at dt = {dt:.3g} s; "
-                    f"{role}; {threads} threads"
+                    f"{role}; pair lists built {builds} times; {threads} threads"
                     + ("" if finite else "; NON-FINITE STATE"))
             rows.append(make_row("step", bench, "time per step", "ms", [s * 1e3 for s in samples],
                                  particles=n, note=note))
+            if integrator == "predictor_corrector":
+                every, _, finite_every, _ = time_steps(block_case(side, integrator), steps, args.repeat, skin=0.0)
+                rows.append(make_row("step", bench, "time per step, lists built every step", "ms",
+                                     [s * 1e3 for s in every], particles=n,
+                                     note="skin 0" + ("" if finite_every else "; NON-FINITE STATE")))
             rows.append(make_row("step", bench, "particle-steps per second", "M/s",
                                  [n / s / 1e6 for s in samples], particles=n))
             rows.append(make_row("step", bench, "pair interactions per second", "M/s",

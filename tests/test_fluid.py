@@ -701,3 +701,69 @@ def test_sort_by_the_fluids_window_gives_the_all_pairs_rates():
         scale = np.abs(values).max()
         assert scale > 0, name
         np.testing.assert_allclose(results["grid"][name], values, rtol=0, atol=1e-10 * scale, err_msg=name)
+
+
+# ---------------------------------------------------------------------------------------------
+# The pair lists kept over several steps (a skin)
+# ---------------------------------------------------------------------------------------------
+
+
+def dambreak_steps(steps: int, skin: float, chunk: int | None = None, resume_each_chunk: bool = False):
+    """The coarse dam break (dx = 8 mm, 640 particles) after ``steps`` steps of the default
+    integrator, with pair lists of the given skin, in calls of ``chunk`` steps; with
+    ``resume_each_chunk`` every call is made by a new scheme given what a checkpoint keeps (the
+    particles, ``checkpoint_state`` and ``state_arrays``). Returns (particles, last scheme,
+    the builds of the pair lists, summed over the schemes)."""
+    def new_scheme():
+        case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008})
+        case.scheme.params = case.scheme.params._replace(skin=skin)
+        case.scheme.prepare(case.particles)
+        return case.scheme, case.particles
+    scheme, particles = new_scheme()
+    t, done, builds = 0.0, 0, 0
+    while done < steps:
+        n, t = scheme.advance(particles, t, 1.0, min(chunk or steps, steps - done))
+        done += n
+        if resume_each_chunk and done < steps:
+            builds += scheme.list_builds
+            state, arrays = scheme.checkpoint_state(), {k: v.copy() for k, v in scheme.state_arrays().items()}
+            scheme, fresh = new_scheme()
+            fresh.x[:], fresh.v[:], fresh.rho[:], fresh.p[:], fresh.e[:] = (particles.x, particles.v, particles.rho,
+                                                                           particles.p, particles.e)
+            particles = fresh
+            scheme.restore_state(state)
+            scheme.restore_arrays(arrays)
+    return particles, scheme, builds + scheme.list_builds
+
+
+def test_pair_lists_with_a_skin_give_the_rates_of_lists_built_every_step():
+    """Lists kept while no particle has moved half the skin (default skin) against lists built
+    before every evaluation (skin 0), over 600 steps of the coarse dam break, the water moving
+    (the lists are built again 30 or so times): the same pairs are summed, in another order, so
+    positions, velocities and densities agree to round-off (measured: 3e-16 m, 1e-14 m/s,
+    6e-13 kg/m^3 after 600 steps). A pair within the support missing from a list (lists kept too
+    long, or built too short) changes a particle's rates by a whole pair's share, ~1e-2 of them,
+    and the fields by far more than the 1e-9 of their scales allowed here."""
+    from sphlab.schemes.fluid import NEIGHBOUR_SKIN
+    every, _, builds_every = dambreak_steps(600, 0.0)
+    kept, _, builds_kept = dambreak_steps(600, NEIGHBOUR_SKIN)
+    for name, scale in (("x", 0.5), ("v", 1.0), ("rho", 1000.0)):
+        np.testing.assert_allclose(getattr(kept, name), getattr(every, name), rtol=0, atol=1e-9 * scale, err_msg=name)
+    assert builds_every >= 590 and 10 <= builds_kept <= 100  # the skin serves several steps, not the whole run
+    fluid_moved = np.abs(kept.x - dambreak_steps(0, NEIGHBOUR_SKIN)[0].x).max()
+    assert fluid_moved > NEIGHBOUR_SKIN * 0.008  # the water has moved beyond the skin since the start
+
+
+def test_pair_lists_give_the_same_bits_in_split_and_resumed_calls():
+    """A run whose steps are split between calls, each made by a new scheme from what a checkpoint
+    keeps, gives the bits of the same steps in one call: each call builds the pair lists again from
+    the positions of their latest build (``x_build`` in ``state_arrays``), so it sums the same
+    pairs in the same order as the run it continues. A small skin (0.05) makes the lists be built
+    again often (~120 times in 600 steps), also within the calls; calls of 37 steps end between
+    builds. Without ``x_build`` the resumed calls build their lists from the current positions,
+    and the last bits differ."""
+    one, _, builds = dambreak_steps(600, 0.05)
+    assert builds > 50
+    split, _, _ = dambreak_steps(600, 0.05, chunk=37, resume_each_chunk=True)
+    for name in ("x", "v", "rho", "p", "e"):
+        assert getattr(split, name).tobytes() == getattr(one, name).tobytes(), name

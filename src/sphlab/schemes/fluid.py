@@ -1,15 +1,19 @@
 """Weakly compressible SPH: continuity, momentum, energy and the Tait equation of state.
 
 Inside a compiled call the particles live in a :class:`SortedState`, physically ordered by cell
-(the stable (cell, particle index) order, rebuilt by a counting sort before every evaluation), so
-that the neighbour candidates of a particle are a few contiguous runs of memory. Outside the calls
-the particles stay in their own order: snapshots, probes and checkpoints never see the sort, and
-the sums run over the same neighbours in the same order whatever the sorted layout was before.
+(the stable (cell, particle index) order of a counting sort), so that the neighbour candidates of a
+particle are a few contiguous runs of memory. Each fluid particle has a pair list: the particles
+within the support and a skin (:data:`NEIGHBOUR_SKIN`), built with the sort and kept, with the
+order, until some fluid particle has moved half the skin (Verlet 1967). Outside the calls the
+particles stay in their own order: snapshots, probes and checkpoints never see the sort, and a
+call (a resumed run's first one too) starts from the lists and order of the latest build, so the
+sums run over the same pairs in the same order however the steps are split.
 
-One rate evaluation is a sort and three compiled loops in gather form (each particle sums over its
+One rate evaluation is three steps, its loops in gather form (each particle sums over its
 neighbours and writes only its own values):
 
-1. the sort, with the equation of state of the fluid (paper eq. 19) on the way;
+1. where the lists no longer hold, the sort and new lists; the equation of state of the fluid
+   (paper eq. 19);
 2. the wall pressure of the dummy particles that have fluid near (Adami et al. 2012), and where
    CSPM or the free surface need them the fluid sums: the free-surface indicator, the CSPM
    moments (Chen et al. 1999);
@@ -59,9 +63,10 @@ def neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, only_kind,
     any) and not of kind ``skip_kind`` (-1: none); the particle itself (and any particle at its
     very position) only ``with_self``.
 
-    The first half of every pair loop: the candidates of the block of cells are filtered here
-    with no branch that depends on the candidate, so that the second half, the arithmetic, runs
-    over the neighbours alone and vectorises (:data:`sphlab._jit.VECTORISE`)."""
+    The first half of the wall, fluid-moment and Lennard-Jones loops: the candidates of the block
+    of cells are filtered here with no branch that depends on the candidate, so that the second
+    half, the arithmetic, runs over the neighbours alone and vectorises
+    (:data:`sphlab._jit.VECTORISE`). (The rates pass sums over the pair lists instead.)"""
     count = 0
     xa0 = x[a, 0]
     xa1 = x[a, 1]
@@ -96,6 +101,80 @@ def near_buffer(near, most_in_cell, n):
     return np.empty((near.shape[0], need), np.uint64)
 
 
+@jit(inline=True)
+def list_pairs(x, a, kind, cell, cell_start, nx, r2_list, skip_kind, pairs, k0, k1, write):
+    """The pair list of particle ``a``: the particles within ``sqrt(r2_list)`` of it (not itself,
+    not of kind ``skip_kind``; -1: none), in the order of the block walk; returns their count and,
+    with ``write``, writes them to ``pairs[k0:k1]`` (never beyond ``k1``). Counting and writing
+    are the same code, so that the counts and the lists agree to the last pair."""
+    count = 0
+    xa0 = x[a, 0]
+    xa1 = x[a, 1]
+    self_b = np.uint64(a)
+    for dj in range(-REACH, REACH + 1):
+        lo, hi = block_row(cell_start, cell[a], nx, dj)
+        for b in range(np.uint64(lo), np.uint64(hi)):
+            rx = xa0 - x[b, 0]
+            ry = xa1 - x[b, 1]
+            keep = (rx * rx + ry * ry < r2_list) & (b != self_b)
+            if skip_kind >= 0:
+                keep = keep & (kind[b] != skip_kind)
+            if write and keep and k0 + count < k1:
+                pairs[k0 + count] = b
+            count += 1 if keep else 0
+    return count
+
+
+@jit(parallel=True)
+def count_pairs(x, kind, cell, cell_start, nx, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs):
+    """The length of each fluid particle's pair list, in ``pair_start[1:]``."""
+    for i in prange(n_fluid):
+        pair_start[i + 1] = list_pairs(x, fluid_list[i], kind, cell, cell_start, nx, r2_list, skip_kind, pairs,
+                                       0, 0, False)
+
+
+@jit(parallel=True)
+def fill_pairs(x, kind, cell, cell_start, nx, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs):
+    """Each fluid particle's pair list, at its place ``pairs[pair_start[i]:pair_start[i + 1]]``."""
+    for i in prange(n_fluid):
+        list_pairs(x, fluid_list[i], kind, cell, cell_start, nx, r2_list, skip_kind, pairs, pair_start[i],
+                   pair_start[i + 1], True)
+
+
+@jit()
+def build_pairs(x, kind, cell, cell_start, nx, prm, skip_kind, fluid_list, n_fluid, pair_start, pairs):
+    """The pair lists of the fluid particles of the sorted state (positions ``x``): every particle
+    within (1 + skin) support radii (:data:`NEIGHBOUR_SKIN`). Returns ``pairs``, or a longer
+    array where it is too short for them."""
+    radius = prm.support_radius * (1.0 + prm.skin)
+    r2_list = radius * radius
+    count_pairs(x, kind, cell, cell_start, nx, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs)
+    pair_start[0] = 0
+    for i in range(n_fluid):
+        pair_start[i + 1] += pair_start[i]
+    need = pair_start[n_fluid]
+    if need > pairs.shape[0]:
+        pairs = np.empty(need + need // 8, pairs.dtype)
+    fill_pairs(x, kind, cell, cell_start, nx, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs)
+    return pairs
+
+
+@jit()
+def moved_past_skin(x, x_build, fluid_list, n_fluid, prm):
+    """True once some fluid particle is more than half the skin away from where the pair lists
+    were built: a pair within the support may then be missing from them (with a zero skin: once
+    any fluid particle has moved)."""
+    limit = 0.5 * prm.skin * prm.support_radius
+    limit2 = limit * limit
+    for i in range(n_fluid):
+        a = fluid_list[i]
+        d0 = x[a, 0] - x_build[a, 0]
+        d1 = x[a, 1] - x_build[a, 1]
+        if d0 * d0 + d1 * d1 > limit2:
+            return True
+    return False
+
+
 class FluidParams(NamedTuple):
     """The models of a :class:`~sphlab.physics.models.FluidModel` flattened for the compiled loops
     (Numba's parallel loops take a flat tuple of scalars): SI units, flags 0/1, the choices as
@@ -127,6 +206,7 @@ class FluidParams(NamedTuple):
     cfl: float
     integrator: int  # INTEGRATORS code
     zero_negative_pressure: int = 0  # 1: p = max(p, 0) for the fluid (no tension)
+    skin: float = 0.0  # the pair lists' skin, a fraction of the support radius (NEIGHBOUR_SKIN); set by `of`
 
     @classmethod
     def of(cls, model: FluidModel) -> "FluidParams":
@@ -146,7 +226,7 @@ class FluidParams(NamedTuple):
             free_surface_threshold=float(fs.threshold), wall_model=WALL_MODELS[walls.model],
             lj_d=float(walls.lj_d), lj_r0=float(walls.lj_r0), restitution=float(walls.restitution),
             cfl=float(ts.cfl), integrator=INTEGRATORS[ts.integrator],
-            zero_negative_pressure=int(eos.negative_pressure == "zero"))
+            zero_negative_pressure=int(eos.negative_pressure == "zero"), skin=NEIGHBOUR_SKIN)
 
 
 # -- the sorted state --------------------------------------------------------------------------
@@ -207,6 +287,8 @@ class Work(NamedTuple):
     # so that the loads through them need no negative-index wraparound
     most_in_cell: np.ndarray  # (1,) the most particles in one cell (bounds a block's candidates)
     grid_cell: np.ndarray  # (n, 2) column and row of each particle's cell in the whole grid, before the sort
+    x_build: np.ndarray  # (n, 2) positions (in cell order) at which the pair lists were built
+    pair_start: np.ndarray  # (n + 1,) fluid particle i's pairs are pairs[pair_start[i]:pair_start[i + 1]]
 
 
 class ParticleArrays(NamedTuple):
@@ -252,6 +334,11 @@ class Span(NamedTuple):
 
 SPARE_CELLS = 2**20  # cells of the fluid's grid beyond 16 per particle (CellGrid.for_box)
 NEAR_WIDTH = 256  # candidates per block the neighbour lists hold without a wider buffer (~40 usual)
+NEIGHBOUR_SKIN = 0.2
+"""The skin of the fluid's pair lists, as a fraction of the kernel's support radius: each fluid
+particle's list holds the particles within (1 + skin) support radii, and serves every step until
+some fluid particle has moved by half the skin (Verlet 1967): no pair within the support can be
+missing until then. Chosen by measurement (see docs/time_stepping.md)."""
 
 
 def work_arrays(n: int, ncell: int) -> Work:
@@ -262,7 +349,7 @@ def work_arrays(n: int, ncell: int) -> Work:
                 np.zeros(ncell + 1, per_cell), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
                 np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n), np.zeros((n, 4)),
                 np.arange(n, dtype=np.int64), np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH), np.uint64),
-                np.zeros(1, np.int64), np.zeros((n, 2), np.int32))
+                np.zeros(1, np.int64), np.zeros((n, 2), np.int32), np.zeros((n, 2)), np.zeros(n + 1, np.int64))
 
 
 @jit(parallel=True)
@@ -365,6 +452,35 @@ def sort_by_cell(x, kind, index, origin, cell_size, nx, ny, adami, cell_of, cell
     return n_fluid, n_wall, wnx
 
 
+@jit(inline=True)
+def particle_eos(rho_k, p_k, kind_k, prm, clamp, reset_walls):
+    """(rho, p) of one particle at the start of an evaluation: the fluid's Tait pressure (paper
+    eq. 19; zero for negative pressures where ``clamp``); for the Adami dummy particles with
+    ``reset_walls``, the wall state with no fluid near (p = 0), which :func:`wall_pressure_pass`
+    then sets for those that have fluid near."""
+    if kind_k == FLUID:
+        p_k = tait_pressure(rho_k, prm.rho0, prm.b, prm.gamma)
+        if clamp:
+            p_k = max(p_k, 0.0)
+    elif kind_k == VIRTUAL and prm.wall_model == WALL_ADAMI and reset_walls:
+        p_k = 0.0
+        rho_k = tait_density(0.0, prm.rho0, prm.b, prm.gamma)
+    return rho_k, p_k
+
+
+@jit(parallel=True)
+def refresh_state(rho, p, m, kind, p_rho2, volume, prm, clamp):
+    """What a sort does on the way (:func:`gather_state`), for an evaluation of the state in the
+    cell order it has (its pair lists still hold): the equation of state, the provisional wall
+    state and the per-particle factors p / rho^2 and m / rho."""
+    for k in prange(rho.shape[0]):
+        rho_k, p_k = particle_eos(rho[k], p[k], kind[k], prm, clamp, True)
+        rho[k] = rho_k
+        p[k] = p_k
+        p_rho2[k] = p_k / (rho_k * rho_k)
+        volume[k] = m[k] / rho_k
+
+
 @jit(parallel=True)
 def gather_state(perm, cell_of, x, v, rho, e, p, m, x_start, v_start, rho_start, e_start, acc, drho, de, kind, index,
                  free_surface, to_x, to_v, to_rho, to_e, to_p, to_m, to_x_start, to_v_start, to_rho_start, to_e_start, to_acc,
@@ -399,16 +515,8 @@ def gather_state(perm, cell_of, x, v, rho, e, p, m, x_start, v_start, rho_start,
             to_acc[k, 1] = 0.0
             to_drho[k] = 0.0
             to_de[k] = 0.0
-        rho_k = rho[a]
-        p_k = p[a]
         ka = kind[a]
-        if ka == FLUID:
-            p_k = tait_pressure(rho_k, prm.rho0, prm.b, prm.gamma)
-            if clamp:
-                p_k = max(p_k, 0.0)
-        elif ka == VIRTUAL and prm.wall_model == WALL_ADAMI and reset_walls:
-            p_k = 0.0
-            rho_k = tait_density(0.0, prm.rho0, prm.b, prm.gamma)
+        rho_k, p_k = particle_eos(rho[a], p[a], ka, prm, clamp, reset_walls)
         to_rho[k] = rho_k
         to_p[k] = p_k
         to_e[k] = e[a]
@@ -565,13 +673,18 @@ def free_surface_of(x, kind, index, div_r, planes, prm, free_surface_out, div_r_
 
 
 @jit(inline=True)
-def rate_sums(row, count, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, terms, prm, hydro_factor, acc0, acc1,
+def rate_sums(pairs, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, terms, prm, hydro_factor, acc0, acc1,
               use_cspm):
-    """The sums of :func:`rates_pass` over the ``count`` neighbours ``row`` of fluid particle
-    ``a``: continuity (eq. 3) with the optional density diffusion, momentum (eq. 4: pressure, or
-    with ``use_cspm`` the CSPM pressure sums q_a = sum_b V_b (p_b - p_a) grad_w_ab; Monaghan's
+    """The sums of :func:`rates_pass` over the pair list ``pairs[lo:hi]`` of fluid particle ``a``:
+    continuity (eq. 3) with the optional density diffusion, momentum (eq. 4: pressure, or with
+    ``use_cspm`` the CSPM pressure sums q_a = sum_b V_b (p_b - p_a) grad_w_ab; Monaghan's
     artificial viscosity, eq. 8; Morris's laminar viscosity) added to ``acc0, acc1``, energy
-    (eq. 5). Returns (drho, de, acc0, acc1, q0, q1)."""
+    (eq. 5). Returns (drho, de, acc0, acc1, q0, q1).
+
+    The list holds the particles within the support and its skin: the pairs beyond the support
+    add exactly zero (each term has a factor grad_w_ab, and every kernel's dW/dr is zero there), so
+    the loop has no branch and vectorises (:data:`sphlab._jit.VECTORISE`). r^2 is floored at
+    1e-300 so that two particles at the same place add zero too (dW/dr / r is then 0, not 0/0)."""
     h = prm.h
     xa0 = x[a, 0]
     xa1 = x[a, 1]
@@ -584,11 +697,11 @@ def rate_sums(row, count, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, term
     de_a = 0.0
     gp0 = 0.0
     gp1 = 0.0
-    for k in range(count):
-        b = row[k]
+    for k in range(lo, hi):
+        b = np.uint64(pairs[k])
         rx = xa0 - x[b, 0]
         ry = xa1 - x[b, 1]
-        r2 = rx * rx + ry * ry
+        r2 = max(rx * rx + ry * ry, 1e-300)
         r = np.sqrt(r2)
         f = kernel_dwdr(kernel, r, h) / r
         gw0 = f * rx  # grad_w_ab
@@ -623,12 +736,14 @@ def rate_sums(row, count, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, term
 
 @jit(parallel=True, vectorise=True)
 def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, shepard, cspm_inv, p_rho2,
-               volume, drho, acc, de, fluid_list, n_fluid, near):
-    """Continuity (eq. 3), momentum (eq. 4) and energy (eq. 5) rates of the fluid particles.
+               volume, drho, acc, de, fluid_list, n_fluid, near, pair_start, pairs):
+    """Continuity (eq. 3), momentum (eq. 4) and energy (eq. 5) rates of the fluid particles, over
+    their pair lists (:func:`build_pairs`).
 
     ``terms`` (a compile-time constant, see :func:`terms_of`) says which optional terms the case
     uses; the others are compiled out. The repulsive force of the WALL particles (Lennard-Jones)
-    is summed while the neighbours are listed; the sums over the other neighbours vectorise."""
+    is summed over the neighbours of the block of cells (the pair lists leave those particles
+    out); the sums over the pair lists vectorise."""
     literally(kernel)
     literally(terms)
     support2 = prm.support_radius * prm.support_radius
@@ -651,15 +766,15 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, kernel, terms, prm, 
                 f_lj = lennard_jones_ab(np.sqrt(rx * rx + ry * ry), prm.lj_d, prm.lj_r0)
                 acc0 += f_lj * rx
                 acc1 += f_lj * ry
-        count = neighbours_in_support(x, a, kind, cell, cell_start, nx, support2, -1,
-                                      WALL if lj_walls else -1, False, row)
+        lo = np.uint64(pair_start[i])
+        hi = np.uint64(pair_start[i + 1])
         # two copies of the pair loop, each with its CSPM choice fixed, so that each vectorises
         # (one loop with the choice inside it ran 1.4 times slower, even where no particle used CSPM)
         if use_cspm:
-            drho_a, de_a, acc0, acc1, gp0, gp1 = rate_sums(row, count, a, x, v, rho, p, m, kind, p_rho2, volume,
+            drho_a, de_a, acc0, acc1, gp0, gp1 = rate_sums(pairs, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume,
                                                            kernel, terms, prm, hydro_factor, acc0, acc1, True)
         else:
-            drho_a, de_a, acc0, acc1, gp0, gp1 = rate_sums(row, count, a, x, v, rho, p, m, kind, p_rho2, volume,
+            drho_a, de_a, acc0, acc1, gp0, gp1 = rate_sums(pairs, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume,
                                                            kernel, terms, prm, hydro_factor, acc0, acc1, False)
         if use_cspm:  # eq. (4) with the CSPM pressure gradient
             da0, da1 = cspm_pressure_acceleration(cspm_inv[a, 0], cspm_inv[a, 1], cspm_inv[a, 2], cspm_inv[a, 3],
@@ -693,9 +808,10 @@ def sort_into(src, dst, w, grid, prm, reset_walls=True):
 
 
 @jit()
-def evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes):
-    """One rate evaluation of the sorted state ``s``: the dummy-wall pressure, the fluid sums
-    where CSPM or the free surface need them, then the rates."""
+def evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes, pairs):
+    """One rate evaluation of the sorted state ``s`` (its pair lists ``w.pair_start``, ``pairs``
+    built): the dummy-wall pressure, the fluid sums where CSPM or the free surface need them, then
+    the rates."""
     literally(kernel)
     literally(terms)
     near = near_buffer(w.near, w.most_in_cell, s.x.shape[0])
@@ -708,7 +824,7 @@ def evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes):
         apply_fluid_moments(s.x, s.rho, s.rho_start, s.p, s.m, s.free_surface, w.div_r, w.rho_cspm, planes, prm,
                             w.fluid_list, n_fluid, w.p_rho2, w.volume)
     rates_pass(s.x, s.v, s.rho, s.p, s.m, s.kind, s.cell, w.cell_start, nx, kernel, terms, prm, w.shepard,
-               w.cspm_inv, w.p_rho2, w.volume, s.drho, s.acc, s.de, w.fluid_list, n_fluid, near)
+               w.cspm_inv, w.p_rho2, w.volume, s.drho, s.acc, s.de, w.fluid_list, n_fluid, near, w.pair_start, pairs)
 
 
 @jit()
@@ -726,6 +842,52 @@ def sort_particles_into(own, dst, w, grid, prm, reset_walls=True):
                  dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
                  clamp, reset_walls, True)
     return n_fluid, n_wall, nx
+
+
+@jit()
+def sort_as_built(own, dst, w, grid, prm, x_build, skip_kind, pairs):
+    """The state at the start of a compiled call: the particles' own arrays ``own`` sorted into
+    ``dst`` in the cell order of the latest build of the pair lists, whose positions ``x_build``
+    (in the particles' order) the call is given, and the pair lists built again from them. The
+    lists and the order are then those that the run had at this step, however its steps were
+    split between calls or resumed (a sort by the current positions would give others, and other
+    last bits of the sums). Returns the list lengths, the window's width and ``pairs``."""
+    adami = prm.wall_model == WALL_ADAMI
+    clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
+    n_fluid, n_wall, nx = sort_by_cell(x_build, own.kind, w.identity, grid.origin, grid.cell_size, grid.nx, grid.ny,
+                                       adami, w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list,
+                                       w.wall_list, w.most_in_cell, w.grid_cell)
+    gather_state(w.perm, w.cell_of, own.x, own.v, own.rho, own.e, own.p, own.m, own.x, own.v, own.rho, own.e, own.acc,
+                 own.drho, own.de, own.kind, w.identity, own.free_surface,
+                 dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
+                 dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
+                 clamp, True, True)
+    for k in range(w.perm.shape[0]):
+        a = w.perm[k]
+        w.x_build[k, 0] = x_build[a, 0]
+        w.x_build[k, 1] = x_build[a, 1]
+    pairs = build_pairs(w.x_build, dst.kind, dst.cell, w.cell_start, nx, prm, skip_kind, w.fluid_list, n_fluid,
+                        w.pair_start, pairs)
+    return n_fluid, n_wall, nx, pairs
+
+
+@jit()
+def ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs, n_fluid, n_wall, nx):
+    """Before every evaluation of a call: where some fluid particle has moved past half the skin
+    since the pair lists were built (:func:`moved_past_skin`), the sort into ``s2`` and new lists
+    at the current positions; otherwise the state stays in its order and only gets its equation of
+    state (:func:`refresh_state`). Returns (the sorted state, the other buffer, the list lengths,
+    the window's width, ``pairs``, 1 if the lists were built again)."""
+    if moved_past_skin(s.x, w.x_build, w.fluid_list, n_fluid, prm):
+        n_fluid, n_wall, nx = sort_into(s, s2, w, grid, prm)
+        s, s2 = s2, s
+        w.x_build[:, :] = s.x
+        pairs = build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, prm, skip_kind, w.fluid_list, n_fluid,
+                            w.pair_start, pairs)
+        return s, s2, n_fluid, n_wall, nx, pairs, 1
+    clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
+    refresh_state(s.rho, s.p, s.m, s.kind, w.p_rho2, w.volume, prm, clamp)
+    return s, s2, n_fluid, n_wall, nx, pairs, 0
 
 
 @jit(parallel=True)
@@ -749,49 +911,63 @@ def store_state(index, s_x, s_v, s_rho, s_e, s_p, s_free_surface, s_acc, s_drho,
 
 
 @jit()
-def store(s, w, own, prm):
-    """The sorted state ``s`` back into the particles' arrays ``own``."""
+def store(s, w, own, prm, x_build):
+    """The sorted state ``s`` back into the particles' arrays ``own``, and the positions of the
+    pair lists' build into ``x_build`` (in the particles' order)."""
     store_state(s.index, s.x, s.v, s.rho, s.e, s.p, s.free_surface, s.acc, s.drho, s.de, w.div_r,
                 own.x, own.v, own.rho, own.e, own.p, own.kind, own.free_surface, own.acc, own.drho, own.de, own.div_r,
                 prm)
+    for k in range(s.index.shape[0]):
+        a = s.index[k]
+        x_build[a, 0] = w.x_build[k, 0]
+        x_build[a, 1] = w.x_build[k, 1]
 
 
 @jit()
-def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span):
+def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span, x_build, pairs):
     """Advance the particles ``own`` (:class:`ParticleArrays`) by the steps ``span`` asks for
-    (:class:`Span`); returns (steps, t, last dt, min dt). ``s``, ``s2``: the sorted state and the
-    buffer it is sorted into; ``w``: the work arrays; ``planes``: the collision planes.
+    (:class:`Span`); returns (steps, t, last dt, min dt, the pair lists' array, the builds of the
+    pair lists). ``s``, ``s2``: the sorted state and the buffer it is sorted into; ``w``: the work
+    arrays; ``planes``: the collision planes; ``x_build``: the positions of the latest build of the
+    pair lists (in the particles' order, updated on return); ``pairs``: room for the lists.
 
     Integrators (``prm.integrator``): 0 forward Euler (the paper's), 1 symplectic Euler (kick
     then drift), 2 symplectic position Verlet (second order, two evaluations per step), 3 the
     predictor-corrector (second order, one evaluation per step: the predictor reuses the rates
     of the previous step's evaluation, which ``span.rates_ready`` says exist in ``own.acc`` ...).
-    Every evaluation starts with a sort of the particles by cell.
+    Before every evaluation the pair lists are built again, with a sort by cell, where a particle
+    has moved past half their skin (:func:`ready_to_evaluate`).
     """
     literally(kernel)
     literally(terms)
     steps = 0
+    builds = 0
     t = span.t0
     t_stop = span.t_stop
     max_steps = span.max_steps
     dt = span.dt_fixed
     dt_min = np.inf
-    n_fluid, n_wall, nx = sort_particles_into(own, s, w, grid, prm, not span.moments_only)
     if span.moments_only:  # no step: the fluid sums of the state as it is, for a snapshot's fields
+        n_fluid, n_wall, nx = sort_particles_into(own, s, w, grid, prm, False)
         near = near_buffer(w.near, w.most_in_cell, s.x.shape[0])
         fluid_moments_pass(s.x, w.volume, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
         free_surface_of(s.x, s.kind, s.index, w.div_r, planes, prm, own.free_surface, own.div_r)
-        return steps, t, dt, dt_min
+        return steps, t, dt, dt_min, pairs, builds
+    skip_kind = WALL if (terms & TERM_LENNARD_JONES) != 0 else -1  # (their force is not summed over the lists)
+    n_fluid, n_wall, nx, pairs = sort_as_built(own, s, w, grid, prm, x_build, skip_kind, pairs)
     one_stage = prm.integrator <= 1
     if prm.integrator == 3 and not span.rates_ready and steps < max_steps and t_stop - t > 1e-12:
-        evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)  # rates at the initial state
+        s, s2, n_fluid, n_wall, nx, pairs, built = ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs,
+                                                                     n_fluid, n_wall, nx)
+        builds += built
+        evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes, pairs)  # rates at the initial state
     while steps < max_steps and t_stop - t > 1e-12:
         if one_stage or prm.integrator == 2:
-            if steps > 0:
-                n_fluid, n_wall, nx = sort_into(s, s2, w, grid, prm)
-                s, s2 = s2, s
-            evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
+            s, s2, n_fluid, n_wall, nx, pairs, built = ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs,
+                                                                         n_fluid, n_wall, nx)
+            builds += built
+            evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes, pairs)
         if span.dt_fixed <= 0.0:
             dt = stable_step(s.v, s.acc, s.kind, prm, prm.mu)
         dt = min(dt, t_stop - t)
@@ -807,23 +983,26 @@ def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span):
                        n_fluid, 0.5 * dt, 0.5 * dt, False)
             if planes.shape[0] > 0:
                 reflect_off_planes(s.x, s.v, s.kind, planes, prm.restitution)
-            n_fluid, n_wall, nx = sort_into(s, s2, w, grid, prm)
-            s, s2 = s2, s
-            evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
+            s, s2, n_fluid, n_wall, nx, pairs, built = ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs,
+                                                                         n_fluid, n_wall, nx)
+            builds += built
+            evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes, pairs)
             symplectic_corrector(s.x, s.v, s.rho, s.e, s.x_start, s.v_start, s.rho_start, s.e_start, s.acc, s.drho, s.de,
                                  w.fluid_list, n_fluid, dt)
         if planes.shape[0] > 0:
             reflect_off_planes(s.x, s.v, s.kind, planes, prm.restitution)
         steps += 1
         t += dt  # the same sequence of additions however the steps are split between calls
-    store(s, w, own, prm)
-    return steps, t, dt, dt_min
+    store(s, w, own, prm, x_build)
+    return steps, t, dt, dt_min, pairs, builds
 
 
 @jit()
-def evaluate_once(own, grid, kernel, terms, prm, s, w, planes, shepard_out, rho_cspm_out, cspm_inv_out, moments):
+def evaluate_once(own, grid, kernel, terms, prm, s, w, planes, shepard_out, rho_cspm_out, cspm_inv_out, moments,
+                  pairs):
     """One rate evaluation at the particles' state ``own``, results in the particles' order (for
-    tests and the free-surface flags of snapshots). ``moments``: only the fluid sums (div r, CSPM)."""
+    tests and the free-surface flags of snapshots). ``moments``: only the fluid sums (div r, CSPM).
+    Returns the pair lists' array (``pairs``, or a longer one)."""
     literally(kernel)
     literally(terms)
     n_fluid, n_wall, nx = sort_particles_into(own, s, w, grid, prm, not moments)
@@ -832,7 +1011,10 @@ def evaluate_once(own, grid, kernel, terms, prm, s, w, planes, shepard_out, rho_
         fluid_moments_pass(s.x, w.volume, s.m, s.kind, s.cell, w.cell_start, nx, kernel, prm, w.fluid_list,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near)
     else:
-        evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes)
+        skip_kind = WALL if (terms & TERM_LENNARD_JONES) != 0 else -1
+        pairs = build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, prm, skip_kind, w.fluid_list, n_fluid,
+                            w.pair_start, pairs)
+        evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes, pairs)
     for k in range(s.x.shape[0]):
         a = s.index[k]
         if s.kind[k] == FLUID:  # the fluid sums exist for the fluid only
@@ -849,6 +1031,7 @@ def evaluate_once(own, grid, kernel, terms, prm, s, w, planes, shepard_out, rho_
             own.de[a] = s.de[k]
             for d in range(own.x.shape[1]):
                 own.acc[a, d] = s.acc[k, d]
+    return pairs
 
 
 TERM_LENNARD_JONES = 1
@@ -896,6 +1079,9 @@ class WeaklyCompressible(Scheme):
         self.acc: np.ndarray | None = None
         self.de: np.ndarray | None = None
         self.div_r: np.ndarray | None = None
+        self.x_build: np.ndarray | None = None  # positions at the pair lists' latest build
+        self.pairs: np.ndarray | None = None  # the pair lists (build_pairs)
+        self.list_builds = 0  # builds of the pair lists by this scheme's calls
         self.rates_ready = False
         self.threads: ThreadChooser | None = None
         self.dt_min = np.inf
@@ -907,8 +1093,11 @@ class WeaklyCompressible(Scheme):
         n = particles.n
         # the compiled calls sort into self.work, touching only the cells near the fluid (sort_by_cell):
         # a grid of up to a million cells beyond 16 per particle costs memory (12 MB), not time
-        self.grid = CellGrid.for_box(self.domain[0], self.domain[1], self.kernel.radius(self.params.h),
-                                     n, self.search, bins=False, spare_cells=SPARE_CELLS)
+        # cells as wide as half the pair lists' radius: a block of cells holds every pair of a list
+        # at its build, and every pair within the support while the lists serve (moved_past_skin)
+        radius = self.kernel.radius(self.params.h) * (1.0 + self.params.skin)
+        self.grid = CellGrid.for_box(self.domain[0], self.domain[1], radius, n, self.search, bins=False,
+                                     spare_cells=SPARE_CELLS)
         self.grid_shape = GridShape(self.grid.origin, self.grid.cell_size, self.grid.nx, self.grid.ny)
         self.terms = terms_of(self.params, bool(np.any(particles.kind == WALL)))
         self.state = sorted_state(n, particles.dim)
@@ -920,6 +1109,11 @@ class WeaklyCompressible(Scheme):
         self.acc = np.zeros((n, particles.dim))
         self.de = np.zeros(n)
         self.div_r = np.zeros(n)
+        # where the pair lists were last built (in the particles' order; part of the state, see
+        # state_arrays), and room for the lists, made longer by the compiled calls as they need
+        self.x_build = particles.x.copy()
+        self.pairs = np.zeros(0, np.uint32 if n < 2**32 else np.uint64)
+        self.list_builds = 0
         self.rates_ready = False
         self.threads = ThreadChooser(n)
         self.dt_min = np.inf
@@ -927,8 +1121,10 @@ class WeaklyCompressible(Scheme):
         self.n_steps_total = 0
 
     def state_arrays(self) -> dict[str, np.ndarray]:
-        """Arrays beyond the particles that a resume needs (the latest rates), by name."""
-        return {"acc": self.acc, "drho": self.drho, "de": self.de}
+        """Arrays beyond the particles that a resume needs, by name: the latest rates, and the
+        positions at the pair lists' latest build (the resumed run builds the same lists from them,
+        in the same order, and sums the same pairs in the same order as the run it continues)."""
+        return {"acc": self.acc, "drho": self.drho, "de": self.de, "x_build": self.x_build}
 
     def checkpoint_state(self) -> dict:
         """The run-time numbers a resume needs: whether the latest rates are there, the steps."""
@@ -980,10 +1176,11 @@ class WeaklyCompressible(Scheme):
         threads = self.threads.pick()
         numba.set_num_threads(threads)
         tick = time.perf_counter()
-        steps, t_new, dt_last, dt_min = call_with_literals(
+        steps, t_new, dt_last, dt_min, self.pairs, builds = call_with_literals(
             advance_fluid, (2, 3), self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
             self.params, self.state, self.state2, self.work, self.planes,
-            Span(t, t_stop, max_steps, self.dt_fixed, self.rates_ready, False))
+            Span(t, t_stop, max_steps, self.dt_fixed, self.rates_ready, False), self.x_build, self.pairs)
+        self.list_builds += int(builds)
         if self.threads.calls > 1:  # the first call loads (or compiles) the kernels
             self.threads.record(threads, time.perf_counter() - tick, steps)
         if steps:
@@ -1004,9 +1201,9 @@ class WeaklyCompressible(Scheme):
         own = ParticleArrays(particles.x, particles.v, rho, p, particles.m, particles.e, particles.kind, fs,
                              out["acc"], out["drho"], out["de"], out["div_r"])
         numba.set_num_threads(threads_for(n))
-        call_with_literals(
+        self.pairs = call_with_literals(
             evaluate_once, (2, 3), own, self.grid_shape, self.kernel.code, self.terms, self.params, self.state,
-            self.work, self.planes, out["shepard"], out["rho_cspm"], out["cspm_inv"], moments_only)
+            self.work, self.planes, out["shepard"], out["rho_cspm"], out["cspm_inv"], moments_only, self.pairs)
         return out
 
     def physical_pressure(self, particles: Particles) -> np.ndarray:
@@ -1026,7 +1223,7 @@ class WeaklyCompressible(Scheme):
         call_with_literals(
             advance_fluid, (2, 3), self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
             self.params, self.state, self.state2, self.work, self.planes,
-            Span(0.0, 0.0, 0, self.dt_fixed, self.rates_ready, True))
+            Span(0.0, 0.0, 0, self.dt_fixed, self.rates_ready, True), self.x_build, self.pairs)
 
     def extra_fields(self, particles: Particles) -> dict:
         if not self.params.fluid_pass:
