@@ -150,7 +150,12 @@ def current_rss_bytes() -> int | None:
 
 
 def peak_rss_bytes() -> int:
-    """Peak resident set size of this process (getrusage ru_maxrss), bytes."""
+    """Peak resident set size of this process, bytes: /proc/self/status VmHWM where there is one,
+    else getrusage's ru_maxrss. (On Linux ru_maxrss survives exec: a child started by a parent
+    that held 2 GB reports 2 GB. VmHWM belongs to the process's own memory.)"""
+    kib = _status_kib("VmHWM")
+    if kib is not None:
+        return kib * 1024
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return int(peak) if sys.platform == "darwin" else int(peak) * 1024  # Linux: KiB
 

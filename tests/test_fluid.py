@@ -739,7 +739,7 @@ def dambreak_steps(steps: int, skin: float, chunk: int | None = None, resume_eac
 def test_pair_lists_with_a_skin_give_the_rates_of_lists_built_every_step():
     """Lists kept while no particle has moved half the skin (default skin) against lists built
     before every evaluation (skin 0), over 600 steps of the coarse dam break, the water moving
-    (the lists are built again 30 or so times): the same pairs are summed, in another order, so
+    (the lists are built again 30 to 40 times): the same pairs are summed, in another order, so
     positions, velocities and densities agree to round-off (measured: 3e-16 m, 1e-14 m/s,
     6e-13 kg/m^3 after 600 steps). A pair within the support missing from a list (lists kept too
     long, or built too short) changes a particle's rates by a whole pair's share, ~1e-2 of them,

@@ -334,7 +334,7 @@ class Span(NamedTuple):
 
 SPARE_CELLS = 2**20  # cells of the fluid's grid beyond 16 per particle (CellGrid.for_box)
 NEAR_WIDTH = 256  # candidates per block the neighbour lists hold without a wider buffer (~40 usual)
-NEIGHBOUR_SKIN = 0.2
+NEIGHBOUR_SKIN = 0.15
 """The skin of the fluid's pair lists, as a fraction of the kernel's support radius: each fluid
 particle's list holds the particles within (1 + skin) support radii, and serves every step until
 some fluid particle has moved by half the skin (Verlet 1967): no pair within the support can be
