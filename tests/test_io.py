@@ -389,6 +389,58 @@ def test_a_failure_in_the_hooks_process_is_the_runs_one_line_error(tmp_path, mon
     assert len(list_snapshots(tmp_path / "dead")) == 5  # the run's own files are all there
 
 
+def _job_pid(fail: bool = False):
+    import os
+    if fail:
+        raise ValueError(f"job failed in {os.getpid()}")
+    return os.getpid()
+
+
+def test_side_by_side_runs_each_job_but_the_first_in_a_process_of_its_own(monkeypatch):
+    """The end of a run draws the case's figures and the animation side by side: each job but the
+    first in a forked child, the first here; the outcomes come back in the jobs' order, a failure
+    as the exception with the child's text; where the process cannot fork (another thread),
+    one after the other here."""
+    import functools
+    import os
+
+    from sphlab.io import background
+    monkeypatch.setattr(background.threading, "active_count", lambda: 1)  # (the suite may hold threads)
+    jobs = [_job_pid, _job_pid, functools.partial(_job_pid, fail=True), _job_pid]
+    outcomes = background.side_by_side(jobs)
+    assert [ok for ok, _ in outcomes] == [True, True, False, True]
+    pids = [value for ok, value in outcomes if ok]
+    assert pids[0] == os.getpid() and len(set(pids)) == 3 and os.getpid() not in pids[1:]
+    failure = outcomes[2][1]
+    assert isinstance(failure, ValueError) and "job failed in" in str(failure)
+    assert str(os.getpid()) not in str(failure)  # raised in a child
+    assert _children() == []
+    monkeypatch.setattr(background.threading, "active_count", lambda: 2)
+    assert [value for _, value in background.side_by_side(jobs[:2])] == [os.getpid()] * 2
+
+
+def test_a_figure_that_fails_beside_the_others_is_the_runs_one_line_error(tmp_path, monkeypatch):
+    """The dam break's two figures are drawn side by side (the second in a process of its own): a
+    failure of the second (here: disk full) is the run's one-line error naming the plots, as a
+    failure of the first is, and the first is still drawn."""
+    import dataclasses
+    import errno
+
+    from sphlab.cases.dambreak import figures
+    from sphlab.simulation.errors import WriteError
+
+    def full(run_dir):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    parts = figures.PRESENTATION.figure_parts
+    assert parts == (figures.fields_figure, figures.front_height_figure)
+    monkeypatch.setattr(figures, "PRESENTATION", dataclasses.replace(figures.PRESENTATION, figure_parts=(parts[0], full)))
+    with pytest.raises(WriteError, match=r"cannot write \S*plots: no space left on device \(disk full\)"):
+        sphlab.run(sphlab.load_case("dambreak", overrides=TINY_DAMBREAK), out=tmp_path / "full")
+    assert (tmp_path / "full" / "plots" / "fields.png").is_file()
+    assert _children() == []
+
+
 def test_the_result_is_given_before_the_outputs_are_made(tmp_path):
     """``Simulation.on_result`` is called once the summary is written and before the outputs'
     end of run (figures, animation, report), so that a command can show the result at once; a

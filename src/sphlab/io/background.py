@@ -96,8 +96,7 @@ def hooks_for_run(hooks: OutputHooks) -> OutputHooks:
     thread). A fork copies the hooks as they are, with no pickling and no second import of the
     package; it is unsafe where another Python thread may hold a lock (a Dask worker, a notebook's
     kernel), so those runs keep the thread."""
-    if (OUTPUT_PROCESS and hooks.in_process and sys.platform.startswith("linux")
-            and threading.active_count() == 1):
+    if OUTPUT_PROCESS and hooks.in_process and can_fork():
         return HooksProcesses(hooks.parts())
     return hooks
 
@@ -219,6 +218,56 @@ class HooksProcesses(OutputHooks):
         """Let each child finish what it was sent (no snapshot's files are dropped), then end it."""
         for process in self.processes:
             process.close()
+
+
+def can_fork() -> bool:
+    """This process may fork safely: Linux, and no other Python thread (that might hold a lock)."""
+    return sys.platform.startswith("linux") and threading.active_count() == 1
+
+
+def side_by_side(jobs: list[Callable[[], object]]) -> list[tuple[bool, object]]:
+    """Run ``jobs`` at once: each but the first in a forked child process, the first here, where
+    this process can fork (:func:`can_fork`), else one after the other here. Returns, in the
+    jobs' order, (True, what the job returned) or (False, the exception it raised, with the
+    child's traceback as a note). What a job returns must pickle. A child ignores Ctrl-C (its
+    parent stops first and ends it) and leaves without the parent's exit handlers."""
+    if len(jobs) < 2 or not can_fork():
+        return [_outcome(job) for job in jobs]
+    children = []
+    sys.stdout.flush()
+    sys.stderr.flush()
+    for job in jobs[1:]:
+        conn, child_end = multiprocessing.Pipe(duplex=False)
+        pid = os.fork()
+        if pid == 0:  # the child
+            code = 1
+            try:
+                conn.close()
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                ok, value = _outcome(job)
+                child_end.send((ok, value if ok else _sendable(value)))
+                code = 0
+            finally:
+                os._exit(code)
+        child_end.close()
+        children.append((pid, conn))
+    results = [_outcome(jobs[0])]
+    for pid, conn in children:
+        try:
+            results.append(conn.recv())
+        except (EOFError, OSError):
+            results.append((False, RuntimeError("a process beside the run's outputs ended without its result")))
+        finally:
+            conn.close()
+            os.waitpid(pid, 0)
+    return results
+
+
+def _outcome(job: Callable[[], object]) -> tuple[bool, object]:
+    try:
+        return True, job()
+    except Exception as exc:
+        return False, exc
 
 
 class _Reported(Exception):

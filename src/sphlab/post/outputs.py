@@ -8,11 +8,12 @@ only."""
 from __future__ import annotations
 
 import copy
+import functools
 import warnings
 from pathlib import Path
 from typing import Callable
 
-from ..io.background import OutputHooks
+from ..io.background import OutputHooks, side_by_side
 from ..simulation.schedules import snapshot_count
 from .presentation import presentation
 
@@ -92,13 +93,9 @@ class CaseOutputs(OutputHooks):
                 export_vtk(run_dir, self.vtk_written)
         if not self.report:
             return
-        if self.plots and self.presentation.figures is not None:
-            with writing(run_dir / "plots"), warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                self.presentation.figures(run_dir)
-        from .report import after_run, strict  # the animation (cases that move) and report.html
+        from .report import after_run, animated, strict, write_animation  # the animation (cases that move) and report.html
         recorded = None
-        wait()
+        wait()  # (the frames of every snapshot are drawn)
         if self.frames_failed is not None:
             if strict():  # the test suite: a failure of the live frames is a bug to see
                 raise self.frames_failed
@@ -106,4 +103,19 @@ class CaseOutputs(OutputHooks):
                 f"({self.frames_failed.__class__.__name__}: {self.frames_failed}); drawing them from the snapshots")
         else:
             recorded = self.recorder
-        after_run(run_dir, figures=self.plots, log=log, recorded=recorded)
+        # the case's figures (in their parts) and the animation side by side, each part in a process
+        # of its own where the process can fork: after the solver both cores are free
+        parts = ()
+        if self.plots and self.presentation.figures is not None:
+            parts = self.presentation.figure_parts or (self.presentation.figures,)
+        jobs = [functools.partial(part, run_dir) for part in parts]
+        if self.plots and animated(run_dir):
+            jobs.append(functools.partial(write_animation, run_dir, recorded))
+        with writing(run_dir / "plots"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            outcomes = side_by_side(jobs)
+            for ok, value in outcomes[:len(parts)]:
+                if not ok:
+                    raise value
+        animation = outcomes[len(parts)] if len(jobs) > len(parts) else None
+        after_run(run_dir, figures=self.plots, log=log, recorded=recorded, animation=animation)

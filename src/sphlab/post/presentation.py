@@ -19,6 +19,9 @@ class Presentation:
     """The figures and picture settings of one case."""
 
     figures: Callable[[Path], list[Path]] | None = None  # draws the case's figures into plots/
+    # the parts ``figures`` is made of, where they need nothing of each other: the end of a run
+    # draws them side by side, each in a process of its own (sphlab.io.background.side_by_side)
+    figure_parts: tuple[Callable[[Path], list[Path]], ...] = ()
     default_field: str = "p"  # the field of `sphlab plot --time` and `sphlab animate`
     marker: str = "o"  # "s" for particles on a lattice (squares tile the picture)
     animated: bool = False  # a run writes plots/animation.* at the end

@@ -223,29 +223,44 @@ def strict() -> bool:
     return os.environ.get(STRICT_ENV, "") not in ("", "0")
 
 
+def animated(run_dir: str | Path) -> bool:
+    """Whether the run's case moves (its end of run writes an animation)."""
+    try:
+        case = json.loads((Path(run_dir) / "summary.json").read_text()).get("case")
+    except (OSError, ValueError):
+        case = None
+    return presentation(case or "").animated
+
+
+def write_animation(run_dir: str | Path, recorded=None) -> Path:
+    """The run's animation, from the frames ``recorded`` during the run where it holds them all
+    (see :func:`sphlab.post.animation.animate`)."""
+    from .animation import animate
+    return animate(Path(run_dir), recorded=recorded)
+
+
 def after_run(run_dir: str | Path, *, figures: bool = True, log: Callable[[str], None] | None = None,
-              recorded=None) -> None:
-    """End-of-run outputs: the animation (cases that move, when figures are drawn; from the
-    frames ``recorded`` during the run where it holds them all, see
-    :func:`sphlab.post.animation.animate`) and the report.
+              recorded=None, animation: tuple[bool, Any] | None = None) -> None:
+    """End-of-run outputs: the animation (cases that move, when figures are drawn,
+    :func:`write_animation`) and the report. ``animation``: the outcome (ok, the path or the
+    exception) of the animation where it was made beforehand, beside the figures
+    (:func:`sphlab.io.background.side_by_side`).
 
     Called by the simulation after the figures; a failure here is a warning, never a failed run
     (unless the environment variable :data:`STRICT_ENV` is set: then it raises).
     """
     log = log or (lambda msg: print(msg, file=sys.stderr))
     run_dir = Path(run_dir)
-    try:
-        case = json.loads((run_dir / "summary.json").read_text()).get("case")
-    except (OSError, ValueError):
-        case = None
-    if figures and presentation(case or "").animated:
+    if animation is None and figures and animated(run_dir):
         try:
-            from .animation import animate
-            animate(run_dir, recorded=recorded)
-        except Exception as exc:  # a missing animation must not fail a finished run
-            if strict():
-                raise
-            log(f"warning: the animation was not written: {exc.__class__.__name__}: {exc}")
+            animation = (True, write_animation(run_dir, recorded))
+        except Exception as exc:
+            animation = (False, exc)
+    if animation is not None and not animation[0]:  # a missing animation must not fail a finished run
+        exc = animation[1]
+        if strict():
+            raise exc
+        log(f"warning: the animation was not written: {exc.__class__.__name__}: {exc}")
     try:
         write_report(run_dir)
     except Exception as exc:

@@ -24,14 +24,17 @@ CAPTIONS = {
 
 def figures(run_dir: Path) -> list[Path]:
     """Pressure and speed at t = 0.1, 0.2, 0.3 s; front Z(T) and height H(tau) against Martin & Moyce."""
+    return fields_figure(run_dir) + front_height_figure(run_dir)
+
+
+def fields_figure(run_dir: Path) -> list[Path]:
+    """Pressure and speed at t = 0.1, 0.2 and 0.3 s (``plots/fields.png``)."""
     from ...post.animation import particle_panel
-    from ...post.plotting import DPI, field_values, plt, save_pixels, save_png  # matplotlib: only when figures are drawn
+    from ...post.plotting import DPI, field_values, save_pixels  # matplotlib: only when figures are drawn
 
     run_dir = Path(run_dir)
     params, summary = load_run(run_dir)
-    info = summary.get("info", {})
     snaps, times = snapshot_times(run_dir)
-    out = []
     wanted = [t for t in (0.1, 0.2, 0.3) if len(times) and t <= times[-1] + 1e-9] or [float(times[-1])]
     rows = [read_snapshot(snaps[int(np.argmin(np.abs(times - tw)))]) for tw in wanted]
     # one colour scale per column, so that the rows compare: each panel is painted from the arrays
@@ -52,14 +55,23 @@ def figures(run_dir: Path) -> list[Path]:
         picture.append(np.concatenate([painter.paint(fields["x"][fluid], field_values(fields, name)[fluid],
                                                      f"{word}, t = {t:.3g} s")
                                        for painter, (name, word, _) in zip(painters, columns)], axis=1))
-    out.append(save_pixels(np.concatenate(picture, axis=0), run_dir / "plots" / "fields.png"))
+    return [save_pixels(np.concatenate(picture, axis=0), run_dir / "plots" / "fields.png")]
 
+
+def front_height_figure(run_dir: Path) -> list[Path]:
+    """The surge front Z(T) and the residual height H(tau) over Martin & Moyce's points
+    (``plots/front_height.png``; none for a run without its probes)."""
+    from ...post.plotting import plt, save_png  # matplotlib: only when figures are drawn
+
+    run_dir = Path(run_dir)
+    params, summary = load_run(run_dir)
+    info = summary.get("info", {})
     a = info.get("column_width", params["geometry.column_width"])
     n2 = info.get("n2", params["geometry.column_height"] / params["geometry.column_width"])
     n2_data = 1 if n2 < 1.5 else 2
     g = params["physics.gravity"]
     if not ((run_dir / "probes" / "front.csv").is_file() and (run_dir / "probes" / "height.csv").is_file()):
-        return out  # no probes (a run that stopped early): no front and height figure
+        return []  # no probes (a run that stopped early): no front and height figure
     front = read_probe(run_dir / "probes" / "front.csv")
     height = read_probe(run_dir / "probes" / "height.csv")
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
@@ -85,8 +97,7 @@ def figures(run_dir: Path) -> list[Path]:
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.suptitle(f"dam break, a = {a:.4g} m, n² = {n2:.3g}, {params['physics.kernel']}, preset {params.get('preset')}")
-    out.append(save_png(fig, run_dir / "plots" / "front_height.png"))
-    return out
+    return [save_png(fig, run_dir / "plots" / "front_height.png")]
 
 
 def tank_frame(params: dict, dx: float):
@@ -105,5 +116,6 @@ def speed_scale(params: dict, info: dict, field: str) -> tuple[float, float] | N
     return 0.0, float(math.sqrt(2.0 * params["physics.gravity"] * height))
 
 
-PRESENTATION = Presentation(figures=figures, default_field="speed", marker="o", animated=True, captions=CAPTIONS,
-                            frame_limits=tank_frame, animation_limits=speed_scale)
+PRESENTATION = Presentation(figures=figures, figure_parts=(fields_figure, front_height_figure), default_field="speed",
+                            marker="o", animated=True, captions=CAPTIONS, frame_limits=tank_frame,
+                            animation_limits=speed_scale)
