@@ -8,7 +8,7 @@ pair lists with a skin, built again with a counting sort by cell when a particle
 the skin). n is chosen so that fluid plus wall particles come close to the requested N.
 
 The block starts at rest, so that within the measured steps its pair lists are built again
-seldom (the note says how often). The default dam break builds them about every 11 steps over its
+seldom (the note says how often). The default dam break builds them about every 8 steps over its
 whole run; the row "lists built every step" (skin 0) is the bound for a flow that would need new
 lists at each step.
 
@@ -124,7 +124,7 @@ def run(args) -> list[dict[str, Any]]:
             role = ("one step = one rate evaluation" if evals == 1 else f"{evals} rate evaluations per step") + (
                 " (the fluid cases' default)" if integrator == "predictor_corrector" else "")
             note = (f"{counts['fluid']} fluid, {n - counts['fluid']} wall; {steps} steps at dt = {dt:.3g} s; "
-                    f"{role}; pair lists built {builds} times; {threads} threads"
+                    f"{role}; pair lists built: {builds} (the first at the start); {threads} threads"
                     + ("" if finite else "; NON-FINITE STATE"))
             rows.append(make_row("step", bench, "time per step", "ms", [s * 1e3 for s in samples],
                                  particles=n, note=note))

@@ -767,3 +767,16 @@ def test_pair_lists_give_the_same_bits_in_split_and_resumed_calls():
     split, _, _ = dambreak_steps(600, 0.05, chunk=37, resume_each_chunk=True)
     for name in ("x", "v", "rho", "p", "e"):
         assert getattr(split, name).tobytes() == getattr(one, name).tobytes(), name
+
+
+def test_a_wider_skin_after_prepare_is_refused():
+    """The cells are sized at ``prepare`` for the pair lists' skin: with a wider skin afterwards a
+    block walk could miss pairs, so the scheme refuses to step until ``prepare`` is called again."""
+    case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008})
+    scheme = case.scheme
+    scheme.prepare(case.particles)
+    scheme.params = scheme.params._replace(skin=2.0 * scheme.params.skin)
+    with pytest.raises(RuntimeError, match="call prepare"):
+        scheme.advance(case.particles, 0.0, 1.0, 1)
+    scheme.prepare(case.particles)
+    assert scheme.advance(case.particles, 0.0, 1.0, 1)[0] == 1

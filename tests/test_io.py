@@ -419,6 +419,33 @@ def test_side_by_side_runs_each_job_but_the_first_in_a_process_of_its_own(monkey
     assert [value for _, value in background.side_by_side(jobs[:2])] == [os.getpid()] * 2
 
 
+def _sleep_then_write(path: Path):
+    import time
+    time.sleep(1.0)
+    path.write_text("written")
+
+
+def _interrupt():
+    raise KeyboardInterrupt
+
+
+def test_side_by_side_ends_its_children_when_interrupted(tmp_path, monkeypatch):
+    """Ctrl-C in the job that runs here (the children ignore it) ends the children and waits for
+    them before the interruption goes on: no child is left running or unreaped, and none finishes
+    its job afterwards."""
+    import functools
+    import time
+
+    from sphlab.io import background
+    monkeypatch.setattr(background.threading, "active_count", lambda: 1)
+    late = tmp_path / "late.txt"
+    with pytest.raises(KeyboardInterrupt):
+        background.side_by_side([_interrupt, functools.partial(_sleep_then_write, late)])
+    assert _children() == []
+    time.sleep(1.5)
+    assert not late.exists()
+
+
 def test_a_figure_that_fails_beside_the_others_is_the_runs_one_line_error(tmp_path, monkeypatch):
     """The dam break's two figures are drawn side by side (the second in a process of its own): a
     failure of the second (here: disk full) is the run's one-line error naming the plots, as a

@@ -229,38 +229,62 @@ def side_by_side(jobs: list[Callable[[], object]]) -> list[tuple[bool, object]]:
     """Run ``jobs`` at once: each but the first in a forked child process, the first here, where
     this process can fork (:func:`can_fork`), else one after the other here. Returns, in the
     jobs' order, (True, what the job returned) or (False, the exception it raised, with the
-    child's traceback as a note). What a job returns must pickle. A child ignores Ctrl-C (its
-    parent stops first and ends it) and leaves without the parent's exit handlers."""
+    child's traceback as a note). What a job returns must pickle. A job whose process cannot be
+    forked runs here. The children ignore Ctrl-C and leave without the parent's exit handlers;
+    should this process stop before their results (Ctrl-C in the first job), it ends them and
+    waits for them before the interruption goes on."""
     if len(jobs) < 2 or not can_fork():
         return [_outcome(job) for job in jobs]
-    children = []
+    children: list[tuple[int, int, object]] = []  # (job, pid, the end of the pipe its result comes from)
+    results: dict[int, tuple[bool, object]] = {}
     sys.stdout.flush()
     sys.stderr.flush()
-    for job in jobs[1:]:
-        conn, child_end = multiprocessing.Pipe(duplex=False)
-        pid = os.fork()
-        if pid == 0:  # the child
-            code = 1
+    try:
+        for k, job in enumerate(jobs[1:], start=1):
+            conn, child_end = multiprocessing.Pipe(duplex=False)
             try:
+                pid = os.fork()
+            except OSError:  # no process to be had: the job runs here, after the first
                 conn.close()
-                signal.signal(signal.SIGINT, signal.SIG_IGN)
-                ok, value = _outcome(job)
-                child_end.send((ok, value if ok else _sendable(value)))
-                code = 0
-            finally:
-                os._exit(code)
-        child_end.close()
-        children.append((pid, conn))
-    results = [_outcome(jobs[0])]
-    for pid, conn in children:
-        try:
-            results.append(conn.recv())
-        except (EOFError, OSError):
-            results.append((False, RuntimeError("a process beside the run's outputs ended without its result")))
-        finally:
+                child_end.close()
+                continue
+            if pid == 0:  # the child
+                code = 1
+                try:
+                    conn.close()
+                    for _, _, other in children:
+                        other.close()
+                    signal.signal(signal.SIGINT, signal.SIG_IGN)
+                    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+                    ok, value = _outcome(job)
+                    child_end.send((ok, value if ok else _sendable(value)))
+                    code = 0
+                finally:
+                    os._exit(code)
+            child_end.close()
+            children.append((k, pid, conn))
+        forked = {k for k, _, _ in children}
+        for k, job in enumerate(jobs):
+            if k not in forked:
+                results[k] = _outcome(job)
+        while children:
+            k, pid, conn = children[0]
+            try:
+                results[k] = conn.recv()
+            except Exception:  # (ended without its result, or a result that does not unpickle)
+                results[k] = (False, RuntimeError("a process beside the run's outputs ended without its result"))
             conn.close()
             os.waitpid(pid, 0)
-    return results
+            children.pop(0)
+        return [results[k] for k in range(len(jobs))]
+    finally:
+        for _, pid, conn in children:  # only after an interruption: end the children, then wait
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except OSError:
+                pass
+            conn.close()
+            os.waitpid(pid, 0)
 
 
 def _outcome(job: Callable[[], object]) -> tuple[bool, object]:

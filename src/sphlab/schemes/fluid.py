@@ -28,6 +28,7 @@ evaluation once (Euler, symplectic Euler, the predictor-corrector) or twice (sym
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -927,7 +928,7 @@ def store(s, w, own, prm, x_build):
 def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span, x_build, pairs):
     """Advance the particles ``own`` (:class:`ParticleArrays`) by the steps ``span`` asks for
     (:class:`Span`); returns (steps, t, last dt, min dt, the pair lists' array, the builds of the
-    pair lists). ``s``, ``s2``: the sorted state and the buffer it is sorted into; ``w``: the work
+    pair lists, the call's first included). ``s``, ``s2``: the sorted state and the buffer it is sorted into; ``w``: the work
     arrays; ``planes``: the collision planes; ``x_build``: the positions of the latest build of the
     pair lists (in the particles' order, updated on return); ``pairs``: room for the lists.
 
@@ -956,6 +957,7 @@ def advance_fluid(own, grid, kernel, terms, prm, s, s2, w, planes, span, x_build
         return steps, t, dt, dt_min, pairs, builds
     skip_kind = WALL if (terms & TERM_LENNARD_JONES) != 0 else -1  # (their force is not summed over the lists)
     n_fluid, n_wall, nx, pairs = sort_as_built(own, s, w, grid, prm, x_build, skip_kind, pairs)
+    builds = 1
     one_stage = prm.integrator <= 1
     if prm.integrator == 3 and not span.rates_ready and steps < max_steps and t_stop - t > 1e-12:
         s, s2, n_fluid, n_wall, nx, pairs, built = ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs,
@@ -1082,6 +1084,7 @@ class WeaklyCompressible(Scheme):
         self.x_build: np.ndarray | None = None  # positions at the pair lists' latest build
         self.pairs: np.ndarray | None = None  # the pair lists (build_pairs)
         self.list_builds = 0  # builds of the pair lists by this scheme's calls
+        self._grid_skin = self.params.skin  # the skin the cells were sized for (prepare)
         self.rates_ready = False
         self.threads: ThreadChooser | None = None
         self.dt_min = np.inf
@@ -1093,9 +1096,15 @@ class WeaklyCompressible(Scheme):
         n = particles.n
         # the compiled calls sort into self.work, touching only the cells near the fluid (sort_by_cell):
         # a grid of up to a million cells beyond 16 per particle costs memory (12 MB), not time
+        prm = self.params
+        if not math.isclose(prm.support_radius, self.kernel.radius(prm.h), rel_tol=1e-12):
+            # (the pair lists reach beyond the support: the kernel must be zero there)
+            raise ValueError(f"smoothing.support_radius = {prm.support_radius!r} m; expected the kernel's support "
+                             f"radius {self.kernel.radius(prm.h)!r} m for h = {prm.h!r} m")
         # cells as wide as half the pair lists' radius: a block of cells holds every pair of a list
         # at its build, and every pair within the support while the lists serve (moved_past_skin)
-        radius = self.kernel.radius(self.params.h) * (1.0 + self.params.skin)
+        self._grid_skin = prm.skin
+        radius = prm.support_radius * (1.0 + prm.skin)
         self.grid = CellGrid.for_box(self.domain[0], self.domain[1], radius, n, self.search, bins=False,
                                      spare_cells=SPARE_CELLS)
         self.grid_shape = GridShape(self.grid.origin, self.grid.cell_size, self.grid.nx, self.grid.ny)
@@ -1172,7 +1181,15 @@ class WeaklyCompressible(Scheme):
             self._own = ParticleArrays(*arrays)
         return self._own
 
+    def _check_skin(self) -> None:
+        """The cells were sized for the pair lists' skin at :meth:`prepare`: a wider skin since
+        would need wider cells."""
+        if self.params.skin != self._grid_skin:
+            raise RuntimeError(f"the pair lists' skin is {self.params.skin!r}, the cells were made for "
+                               f"{self._grid_skin!r}: call prepare() after changing it")
+
     def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int):
+        self._check_skin()
         threads = self.threads.pick()
         numba.set_num_threads(threads)
         tick = time.perf_counter()
@@ -1200,6 +1217,7 @@ class WeaklyCompressible(Scheme):
             else (particles.rho, particles.p, particles.free_surface)
         own = ParticleArrays(particles.x, particles.v, rho, p, particles.m, particles.e, particles.kind, fs,
                              out["acc"], out["drho"], out["de"], out["div_r"])
+        self._check_skin()
         numba.set_num_threads(threads_for(n))
         self.pairs = call_with_literals(
             evaluate_once, (2, 3), own, self.grid_shape, self.kernel.code, self.terms, self.params, self.state,
@@ -1219,6 +1237,7 @@ class WeaklyCompressible(Scheme):
         step (:class:`Span` ``moments_only``). That code is loaded for the run anyway: one kernel
         fewer to load than with :func:`evaluate_once`, and no result arrays made per snapshot
         (the default dam break's whole run A/B 0.968)."""
+        self._check_skin()
         numba.set_num_threads(threads_for(particles.n))
         call_with_literals(
             advance_fluid, (2, 3), self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
