@@ -780,3 +780,33 @@ def test_a_wider_skin_after_prepare_is_refused():
         scheme.advance(case.particles, 0.0, 1.0, 1)
     scheme.prepare(case.particles)
     assert scheme.advance(case.particles, 0.0, 1.0, 1)[0] == 1
+
+
+def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else():
+    """``build_pairs`` on the coarse dam break with its water jittered by up to 0.4 dx: each fluid
+    particle's list is exactly the set of particles within (1 + skin) support radii of it (all
+    pairs, by brute force), itself left out, and with ``skip_kind`` without that kind; no list
+    holds an entry twice. (Counting and filling are separate passes: a list filled short would
+    hold stale entries, one filled long would overwrite its neighbour's.)"""
+    from sphlab.schemes import fluid
+    case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008})
+    scheme, particles = case.scheme, case.particles
+    water = particles.kind == FLUID
+    particles.x[water] += np.random.default_rng(7).uniform(-0.4, 0.4, (int(water.sum()), 2)) * 0.008
+    scheme.prepare(particles)
+    scheme.evaluate(particles, moments_only=True)  # (loads the compiled kernels and their threads)
+    prm, w, s = scheme.params, scheme.work, scheme.state
+    n_fluid, _, nx = fluid.sort_particles_into(scheme.own_arrays(particles), s, w, scheme.grid_shape, prm)
+    radius = prm.support_radius * (1.0 + prm.skin)
+    d2 = ((s.x[:, None, :] - s.x[None, :, :]) ** 2).sum(axis=2)
+    for skip_kind in (-1, VIRTUAL):
+        pairs = fluid.build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, prm, skip_kind, w.fluid_list, n_fluid,
+                                  w.pair_start, np.zeros(0, np.uint32))
+        assert w.pair_start[n_fluid] <= len(pairs)
+        for i in range(n_fluid):
+            a = w.fluid_list[i]
+            listed = pairs[w.pair_start[i]:w.pair_start[i + 1]].astype(np.int64)
+            expected = np.flatnonzero((d2[a] < radius * radius) & (np.arange(len(s.x)) != a)
+                                      & (s.kind != skip_kind))
+            assert len(set(listed)) == len(listed), f"particle {a} lists a particle twice"
+            assert set(listed) == set(expected), f"particle {a}"
