@@ -93,7 +93,7 @@ class CaseOutputs(OutputHooks):
                 export_vtk(run_dir, self.vtk_written)
         if not self.report:
             return
-        from .report import after_run, animated, strict, write_animation  # the animation (cases that move) and report.html
+        from .report import after_run, strict, write_animation  # the animation (cases that move) and report.html
         recorded = None
         wait()  # (the frames of every snapshot are drawn)
         if self.frames_failed is not None:
@@ -109,7 +109,7 @@ class CaseOutputs(OutputHooks):
         if self.plots and self.presentation.figures is not None:
             parts = self.presentation.figure_parts or (self.presentation.figures,)
         jobs = [functools.partial(part, run_dir) for part in parts]
-        if self.plots and animated(run_dir):
+        if self.animated:
             jobs.append(functools.partial(write_animation, run_dir, recorded))
         with writing(run_dir / "plots"), warnings.catch_warnings():
             warnings.simplefilter("ignore")

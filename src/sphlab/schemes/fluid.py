@@ -832,9 +832,16 @@ def evaluate(s, w, n_fluid, n_wall, nx, kernel, terms, prm, planes, pairs):
 def sort_particles_into(own, dst, w, grid, prm, reset_walls=True):
     """:func:`sort_into` from the particles' own arrays ``own`` (:class:`ParticleArrays`, in the
     index order) and the latest rates: the state at the start of a compiled call."""
+    return sort_own_by(own.x, own, dst, w, grid, prm, reset_walls)
+
+
+@jit()
+def sort_own_by(x_cells, own, dst, w, grid, prm, reset_walls):
+    """:func:`sort_particles_into`, the cells taken from the positions ``x_cells`` (in the
+    particles' order) instead of the particles' own."""
     adami = prm.wall_model == WALL_ADAMI
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
-    n_fluid, n_wall, nx = sort_by_cell(own.x, own.kind, w.identity, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
+    n_fluid, n_wall, nx = sort_by_cell(x_cells, own.kind, w.identity, grid.origin, grid.cell_size, grid.nx, grid.ny, adami,
                                    w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list, w.wall_list,
                                    w.most_in_cell, w.grid_cell)
     gather_state(w.perm, w.cell_of, own.x, own.v, own.rho, own.e, own.p, own.m, own.x, own.v, own.rho, own.e, own.acc,
@@ -853,16 +860,7 @@ def sort_as_built(own, dst, w, grid, prm, x_build, skip_kind, pairs):
     lists and the order are then those that the run had at this step, however its steps were
     split between calls or resumed (a sort by the current positions would give others, and other
     last bits of the sums). Returns the list lengths, the window's width and ``pairs``."""
-    adami = prm.wall_model == WALL_ADAMI
-    clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
-    n_fluid, n_wall, nx = sort_by_cell(x_build, own.kind, w.identity, grid.origin, grid.cell_size, grid.nx, grid.ny,
-                                       adami, w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm, w.fluid_list,
-                                       w.wall_list, w.most_in_cell, w.grid_cell)
-    gather_state(w.perm, w.cell_of, own.x, own.v, own.rho, own.e, own.p, own.m, own.x, own.v, own.rho, own.e, own.acc,
-                 own.drho, own.de, own.kind, w.identity, own.free_surface,
-                 dst.x, dst.v, dst.rho, dst.e, dst.p, dst.m, dst.x_start, dst.v_start, dst.rho_start, dst.e_start, dst.acc,
-                 dst.drho, dst.de, dst.kind, dst.index, dst.free_surface, dst.cell, w.p_rho2, w.volume, prm,
-                 clamp, True, True)
+    n_fluid, n_wall, nx = sort_own_by(x_build, own, dst, w, grid, prm, True)
     for k in range(w.perm.shape[0]):
         a = w.perm[k]
         w.x_build[k, 0] = x_build[a, 0]
