@@ -195,6 +195,32 @@ def test_export_vtk(run):
         assert np.array_equal(pd["accel"][:, :2], extra["accel"])
 
 
+def test_export_vtk_compression_follows_the_run(run):
+    """The run's output.vtk_compression (its case.toml) chooses meshio's compression: zlib files
+    say so in their header and are smaller (the floats of this fixture are random: the integer
+    arrays and the cells are what shrinks), and both read back to the same arrays."""
+    run_dir, snaps = run
+    export_vtk(run_dir)  # no case.toml: uncompressed
+    plain = sorted((run_dir / "export" / "vtk").glob("*.vtu"))
+    plain_meshes = [meshio.read(f) for f in plain]
+    plain_sizes = [f.stat().st_size for f in plain]
+    assert all("compressor" not in f.read_text()[:400] for f in plain)
+    (run_dir / "case.toml").write_text('case = "plate"\n[output]\nvtk_compression = "zlib"\n')
+    export_vtk(run_dir)
+    packed = sorted((run_dir / "export" / "vtk").glob("*.vtu"))
+    assert [f.name for f in packed] == [f.name for f in plain]
+    for f, size, mesh in zip(packed, plain_sizes, plain_meshes):
+        assert 'compressor="vtkZLibDataCompressor"' in f.read_text()[:400]
+        assert f.stat().st_size < size
+        again = meshio.read(f)
+        assert np.array_equal(again.points, mesh.points)
+        assert set(again.point_data) == set(mesh.point_data)
+        for name in mesh.point_data:
+            assert np.array_equal(again.point_data[name], mesh.point_data[name]), name
+    with pytest.raises(ValueError, match="output.vtk_compression"):
+        export_vtk(run_dir, compression="lz4")
+
+
 def test_atomic_success_leaves_no_temporary(tmp_path):
     target = tmp_path / "sub" / "summary.json"
     atomic_write_json(target, {"a": np.float64(np.nan), "b": np.arange(3), "c": [np.inf, 1.5],

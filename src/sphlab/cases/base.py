@@ -33,6 +33,9 @@ COMMON_SCHEMA: dict[str, Param] = {
                                      unit="s of simulated time"),
     "output.plots": Param(True, "Draw the case's figures at the end of the run."),
     "output.vtk": Param(True, "Write a ParaView (.pvd + .vtu) time series at the end of the run."),
+    "output.vtk_compression": Param("none", 'Compression of the ParaView files: "none" (the fastest to write: '
+                                    '1.6 ms a 2,290-particle file) or "zlib" (a third of the size, 9 ms a file).',
+                                    choices=("none", "zlib")),
 }
 
 

@@ -27,6 +27,7 @@ class CaseOutputs(OutputHooks):
         self.run_dir = Path(run_dir)
         self.snapshots = snapshot_count(case.output_every, case.t_end)  # the animation picks its frames among them
         self.vtk = bool(case.params.get("output.vtk", False))
+        self.vtk_compression = case.params.get("output.vtk_compression", "none")
         self.plots = bool(case.params.get("output.plots", False))
         self.presentation = presentation(case.name, case.definition)
         self.animated = self.plots and self.presentation.animated
@@ -75,7 +76,7 @@ class CaseOutputs(OutputHooks):
     def on_snapshot(self, path: Path, index: int, t: float, fields: dict | None) -> None:
         if self.vtk:
             from ..io.export import write_vtu
-            self.vtk_written[path.name] = write_vtu(self.run_dir, path)
+            self.vtk_written[path.name] = write_vtu(self.run_dir, path, self.vtk_compression)
         recorder = self.recorder
         if fields is not None and recorder is not None and self.frames_failed is None and index in recorder.wanted:
             try:
@@ -90,7 +91,7 @@ class CaseOutputs(OutputHooks):
             from ..io.export import export_vtk
             with writing(run_dir / "export"):
                 wait()
-                export_vtk(run_dir, self.vtk_written)
+                export_vtk(run_dir, self.vtk_written, self.vtk_compression)
         if not self.report:
             return
         from .report import after_run, strict, write_animation  # the animation (cases that move) and report.html
