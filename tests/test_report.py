@@ -152,6 +152,68 @@ def test_a_particle_panel_keeps_its_labels_and_colour_bar_inside_and_apart(run_d
             assert ax.get_tightbbox(renderer).x1 < bar.x0 and ax.get_window_extent(renderer).x1 < bar.x0, (frame, dpi)
 
 
+def test_a_panel_from_the_cache_paints_the_frames_of_one_drawn_anew(run_dir, tmp_path, monkeypatch):
+    """A particle panel's background is drawn once and kept in the cache folder; a panel read back
+    from there paints, pixel for pixel, the frames of one Matplotlib draws anew (at the frames' 72
+    dpi and the figures' 120). Another colour scale is another background, not the kept one; a
+    damaged cache file is drawn around (and written anew). Fails when the cache keeps too little of
+    the painter (e.g. the disc's shift or the title's place)."""
+    import numpy as np
+    from sphlab.io.snapshots import read_snapshot
+    from sphlab.particles import FLUID
+    monkeypatch.setenv("SPHLAB_CACHE_DIR", str(tmp_path / "cache"))
+    params, summary = run_folder.load_run(run_dir)
+    params = dict(params, case="dambreak")
+    snaps, _ = run_folder.snapshot_times(run_dir)
+    t, _, fields = read_snapshot(snaps[-1])
+    fluid = fields["kind"] == FLUID
+    kept = tmp_path / "cache" / animation.PANEL_CACHE
+    for dpi in (72, 120):
+        drawn = animation.particle_panel(params, summary, fields, "speed", (0.0, 0.5), dpi=dpi, title="a title")
+        first = animation.cached_panel(params, summary, fields, "speed", (0.0, 0.5), dpi=dpi, title="a title")
+        assert first.figure is not None  # (drawn: nothing was kept yet)
+        again = animation.cached_panel(params, summary, fields, "speed", (0.0, 0.5), dpi=dpi, title="a title")
+        assert again.figure is None  # read from the cache
+        for painter in (first, again):
+            for title in ("a title", "t = 0.040 s"):
+                assert np.array_equal(painter.paint(fields["x"][fluid], fields["speed"][fluid], title),
+                                      drawn.paint(fields["x"][fluid], fields["speed"][fluid], title)), (dpi, title)
+    assert len(list(kept.glob("*.npz"))) == 2
+    other = animation.cached_panel(params, summary, fields, "speed", (0.0, 1.0), dpi=72, title="a title")
+    assert other.figure is not None and other.norm.vmax == 1.0 and len(list(kept.glob("*.npz"))) == 3
+    for path in kept.glob("*.npz"):
+        path.write_bytes(b"not a panel")
+    mended = animation.cached_panel(params, summary, fields, "speed", (0.0, 0.5), dpi=72, title="a title")
+    assert mended.figure is not None
+    assert animation.cached_panel(params, summary, fields, "speed", (0.0, 0.5), dpi=72, title="a title").figure is None
+
+
+def test_the_fields_figure_is_the_same_from_the_cache_and_on_the_physical_scales(run_dir, tmp_path, monkeypatch):
+    """The dam break's fields figure: the same pixels whether its two backgrounds are drawn or
+    read from the cache; its colour scales are known before the run, pressure from 0 to rho0 g H
+    and speed from 0 to sqrt(2 g H) (H the column's height), so that runs compare."""
+    import math
+    import numpy as np
+    from PIL import Image
+    from sphlab.cases.dambreak import figures
+    monkeypatch.setenv("SPHLAB_CACHE_DIR", str(tmp_path / "cache"))
+    folder = Path(shutil.copytree(run_dir, tmp_path / "db"))
+    params, summary = run_folder.load_run(folder)
+    height = summary["info"]["column_height"]
+    assert figures.pressure_scale(params, summary["info"]) == pytest.approx((0.0, 1000.0 * 9.81 * height), rel=1e-12)
+    assert figures.speed_scale(params, summary["info"], "speed") == pytest.approx((0.0, math.sqrt(2 * 9.81 * height)))
+    pictures = []
+    for _ in range(2):
+        (path,) = figures.fields_figure(folder)
+        with Image.open(path) as image:
+            pictures.append(np.asarray(image).copy())
+    kept = sorted((tmp_path / "cache" / animation.PANEL_CACHE).glob("*.npz"))
+    assert len(kept) == 2  # one per column, on its scale:
+    scales = sorted(tuple(np.load(path)["norm"]) for path in kept)
+    assert scales == pytest.approx(sorted([(0.0, 1000.0 * 9.81 * height), (0.0, math.sqrt(2 * 9.81 * height))]))
+    assert np.array_equal(pictures[0], pictures[1])
+
+
 @pytest.fixture()
 def copy_dir(run_dir, tmp_path) -> Path:
     """A copy of the tiny run to change (the module's run stays as the run left it)."""

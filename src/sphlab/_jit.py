@@ -22,6 +22,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from ._cache import cache_root
+
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
 
@@ -44,14 +46,6 @@ def source_hash(package_dir: Path = _PACKAGE_DIR) -> str:
         digest.update(str(path.relative_to(package_dir)).encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
-
-
-def cache_root() -> Path:
-    base = os.environ.get("SPHLAB_CACHE_DIR")
-    if base:
-        return Path(base)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "sphlab"
 
 
 CACHE_DIR = cache_root() / f"numba-{source_hash()}"

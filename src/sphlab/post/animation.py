@@ -96,8 +96,8 @@ class FrameRecorder:
         self._painter: FramePainter | None = None
 
     def _setup(self, t: float, fields: dict) -> None:
-        self._painter = particle_panel(self.params, self.summary, fields, self.field, self.limits, dpi=self.dpi,
-                                       title=self._title_text(t))
+        self._painter = cached_panel(self.params, self.summary, fields, self.field, self.limits, dpi=self.dpi,
+                                     title=self._title_text(t))
 
     def _title_text(self, t: float) -> str:
         return f"{self.case}: {field_label(self.field)}, t = {t:.3f} s"
@@ -151,12 +151,77 @@ def particle_panel(params: dict, summary: dict, fields: dict, field: str, limits
     cmap = "inferno" if field == "T" else "plasma" if field == "speed" else "viridis"
     sc = scatter_particles(ax, fields, field, field_label(field), cmap=cmap, vmin=limits[0], vmax=limits[1], dx=dx,
                            marker=presentation(case).marker, cax=cax)
-    title_artist = ax.set_title(title)
+    title_artist = ax.set_title(title, y=1.0)
     colour = title_artist.get_color()
     sc.set_visible(False)  # painted by the painter, over the background drawn here
     title_artist.set_color("none")  # (drawn in no colour: the painter writes the frame's own title there)
     fig.canvas.draw()  # the background, once
     return FramePainter(fig, ax, sc, title_artist, dx, colour)
+
+
+PANEL_CACHE = "panels"
+"""The folder of the particle panels' backgrounds under the cache folder
+(:func:`sphlab._cache.cache_root`, beside the compiled kernels): :func:`cached_panel`."""
+
+
+def _panel_key(params: dict, summary: dict, fields: dict, field: str, limits, dpi: int, title: str,
+               width: float) -> str:
+    """The name of a panel's background in the cache: a hash of everything it is drawn from (the
+    arguments of :func:`particle_panel`, the particles' places and kinds, Matplotlib's settings,
+    the versions of the libraries and the source of the modules that draw it)."""
+    import hashlib
+    import inspect
+    import json
+    import sys
+
+    import matplotlib
+    import PIL
+
+    from .. import __version__
+    digest = hashlib.sha256()
+    frame = presentation(params.get("case", "")).frame_limits
+    sources = [sys.modules[__name__], sys.modules[scatter_particles.__module__]]
+    if frame is not None and inspect.getmodule(frame) is not None:
+        sources.append(inspect.getmodule(frame))
+    parts = [__version__, matplotlib.__version__, PIL.__version__, np.__version__,
+             repr(sorted((k, repr(v)) for k, v in dict.items(matplotlib.rcParams))),
+             json.dumps(params, sort_keys=True, default=repr),
+             json.dumps(summary.get("info", {}), sort_keys=True, default=repr),
+             field, repr([float(v) for v in limits]), repr(int(dpi)), title, repr(float(width))]
+    for part in parts:
+        digest.update(part.encode("utf-8", "surrogatepass") + b"\0")
+    for name in ("x", "kind"):
+        array = np.ascontiguousarray(fields[name])
+        digest.update(f"{array.dtype.str}{array.shape}".encode() + array.tobytes())
+    for module in sources:
+        digest.update(Path(module.__file__).read_bytes())
+    return digest.hexdigest()[:40]
+
+
+def cached_panel(params: dict, summary: dict, fields: dict, field: str, limits: tuple[float, float], *,
+                 dpi: int, title: str, width: float = 7.0) -> "FramePainter":
+    """The painter of :func:`particle_panel`, its background drawn by Matplotlib once for all runs:
+    a background found in the cache folder (:data:`PANEL_CACHE`, under a hash of everything it is
+    drawn from: :func:`_panel_key`) is read from there (a few milliseconds), else drawn and saved
+    there. Its frames are the same pixels either way. On the default dam break this spares the
+    fields figure two backgrounds (0.1-0.15 s of CPU each at 120 dpi) and the animation one, at the
+    end of each run after the first. A cache that cannot be read or written is drawn around."""
+    from .._cache import cache_root
+    path = cache_root() / PANEL_CACHE / f"{_panel_key(params, summary, fields, field, limits, dpi, title, width)}.npz"
+    try:
+        with np.load(path) as saved:
+            return FramePainter.from_state(saved)
+    except Exception:  # not there yet (or unreadable: drawn again, and written anew)
+        pass
+    painter = particle_panel(params, summary, fields, field, limits, dpi=dpi, title=title, width=width)
+    state = painter.state()
+    if state is not None:
+        try:
+            with atomic_path(path) as tmp:
+                np.savez(tmp, **state)
+        except OSError:  # a read-only cache: the next run draws it again
+            pass
+    return painter
 
 
 # the fixed margins of a particle panel (inches): tick labels and axis label on the left and at
@@ -209,6 +274,43 @@ class FramePainter:
         self.font = ImageFont.truetype(font_manager.findfont(prop), max(int(round(prop.get_size_in_points()
                                                                                       * fig.dpi / 72.0)), 1))
         self.title_colour = tuple(int(255 * c + 0.5) for c in to_rgb(title_colour))
+
+    def state(self) -> dict[str, np.ndarray] | None:
+        """What :meth:`from_state` needs to paint the same frames, as arrays (for the cache of
+        :func:`cached_panel`); None for a panel it cannot rebuild (a colour scale other than
+        linear, axes that are not)."""
+        from matplotlib.colors import Normalize
+        from matplotlib.transforms import Affine2D
+        if type(self.norm) is not Normalize or not isinstance(self.to_pixels, Affine2D) or self.norm.clip:
+            return None
+        return {"background": self.background, "to_pixels": np.asarray(self.to_pixels.get_matrix()),
+                "clip": np.asarray(self.clip, dtype=np.int64), "shift": np.float64(self.shift),
+                "stamp": np.asarray(self.stamp, dtype=np.int64).reshape(-1, 2),
+                "norm": np.asarray([self.norm.vmin, self.norm.vmax], dtype=np.float64), "table": self.table,
+                "title_at": np.asarray(self.title_at, dtype=np.float64), "font": np.str_(self.font.path),
+                "font_size": np.int64(self.font.size), "title_colour": np.asarray(self.title_colour, dtype=np.int64)}
+
+    @classmethod
+    def from_state(cls, state) -> "FramePainter":
+        """A painter from :meth:`state`'s arrays (its ``figure`` is None: nothing was drawn here)."""
+        from matplotlib.colors import Normalize
+        from matplotlib.transforms import Affine2D
+        from PIL import ImageFont
+        painter = cls.__new__(cls)
+        painter.figure = None
+        painter.background = np.array(state["background"], dtype=np.uint8)
+        painter.height = painter.background.shape[0]
+        painter.to_pixels = Affine2D(np.array(state["to_pixels"], dtype=np.float64))
+        painter.clip = tuple(int(v) for v in state["clip"])
+        painter.shift = float(state["shift"])
+        painter.stamp = [(int(dc), int(dr)) for dc, dr in state["stamp"]]
+        vmin, vmax = (float(v) for v in state["norm"])
+        painter.norm = Normalize(vmin=vmin, vmax=vmax)
+        painter.table = np.array(state["table"], dtype=np.uint8)
+        painter.title_at = tuple(float(v) for v in state["title_at"])
+        painter.font = ImageFont.truetype(str(state["font"]), int(state["font_size"]))
+        painter.title_colour = tuple(int(v) for v in state["title_colour"])
+        return painter
 
     def paint(self, x: np.ndarray, values: np.ndarray, title: str) -> np.ndarray:
         """The RGB frame of fluid particles at ``x`` with ``values``, under ``title``."""

@@ -15,8 +15,9 @@ from ...post.presentation import Presentation
 from ...reference import martin_moyce
 
 CAPTIONS = {
-    "fields.png": "Particles coloured by pressure (left) and speed (right) at t = 0.1, 0.2 and 0.3 s, one colour "
-                  "scale per column; wall particles in grey.",
+    "fields.png": "Particles coloured by pressure (left, from 0 to ρ0 g H, the column's hydrostatic pressure at "
+                  "its foot at t = 0) and speed (right, from 0 to √(2 g H), a free fall from the column's height H) "
+                  "at t = 0.1, 0.2 and 0.3 s; wall particles in grey.",
     "front_height.png": "Left: surge front Z = x/a against T = n t √(g/a). Right: residual column height "
                         "H = η/(n² a) at the left wall against τ = t √(g/a). Circles: Martin & Moyce (1952).",
 }
@@ -29,25 +30,24 @@ def figures(run_dir: Path) -> list[Path]:
 
 def fields_figure(run_dir: Path) -> list[Path]:
     """Pressure and speed at t = 0.1, 0.2 and 0.3 s (``plots/fields.png``)."""
-    from ...post.animation import particle_panel
+    from ...post.animation import cached_panel
     from ...post.plotting import DPI, field_values, save_pixels  # matplotlib: only when figures are drawn
 
     run_dir = Path(run_dir)
     params, summary = load_run(run_dir)
+    info = summary.get("info", {})
     snaps, times = snapshot_times(run_dir)
     wanted = [t for t in (0.1, 0.2, 0.3) if len(times) and t <= times[-1] + 1e-9] or [float(times[-1])]
     rows = [read_snapshot(snaps[int(np.argmin(np.abs(times - tw)))]) for tw in wanted]
-    # one colour scale per column, so that the rows compare: each panel is painted from the arrays
-    # into a background Matplotlib draws once per column, at fixed margins
-    # (post.animation.particle_panel): 0.46 s for the figure instead of 1.1-1.3 s for six panels
-    # of Matplotlib scatters
-    fluid_masks = [(f["kind"] == FLUID, f) for _, _, f in rows]
-    pmax = max(float(np.percentile(f["p"][fl], 99)) if fl.any() else 0.0 for fl, f in fluid_masks) or 1.0
-    vmax = max(float(field_values(f, "speed")[fl].max()) if fl.any() else 0.0 for fl, f in fluid_masks) or 1.0
-    columns = [("p", "pressure", (0.0, pmax)), ("speed", "speed", (0.0, vmax))]
+    # one colour scale per column, so that the rows compare, and known before the run (the same for
+    # every run of a column: runs compare too): each panel is painted from the arrays into a
+    # background Matplotlib draws once per column, at fixed margins, and which the cache keeps for
+    # the next run (post.animation.cached_panel): 0.06 s of CPU for the figure, 0.3 s with the two
+    # backgrounds drawn, 1.1-1.3 s for six panels of Matplotlib scatters
+    columns = [("p", "pressure", pressure_scale(params, info)), ("speed", "speed", speed_scale(params, info, "speed") or (0.0, 1.0))]
     first = rows[0][2]
-    painters = [particle_panel(dict(params, case="dambreak"), summary, first, name, limits, dpi=DPI,
-                               width=7.5, title=f"{word}, t = {rows[0][0]:.3g} s")
+    painters = [cached_panel(dict(params, case="dambreak"), summary, first, name, limits, dpi=DPI,
+                             width=7.5, title=f"{word}, t = {rows[0][0]:.3g} s")
                 for name, word, limits in columns]
     picture = []
     for t, _, fields in rows:
@@ -84,7 +84,7 @@ def front_height_figure(run_dir: Path) -> list[Path]:
     title = "surge front" + (f" (RMS ΔZ for T ≤ 2.5: {rmse:.3f})" if isinstance(rmse, float) else "")
     axes[0].set_xlabel("T = n t √(g/a)")
     axes[0].set_ylabel("Z = x / a")
-    axes[0].set_title(title)
+    axes[0].set_title(title, y=1.0)
     axes[0].legend()
     tau_data, H_data = martin_moyce.residual_height(n2_data)
     axes[1].plot(tau_data, H_data, "ko", mfc="none", label=f"Martin & Moyce (1952), n² = {n2_data}")
@@ -92,7 +92,7 @@ def front_height_figure(run_dir: Path) -> list[Path]:
                  label="sphlab")
     axes[1].set_xlabel("τ = t √(g/a)")
     axes[1].set_ylabel("H = η / (n² a)")
-    axes[1].set_title("residual column height at the left wall")
+    axes[1].set_title("residual column height at the left wall", y=1.0)
     axes[1].legend()
     for ax in axes:
         ax.grid(True, alpha=0.3)
@@ -107,10 +107,22 @@ def tank_frame(params: dict, dx: float):
     return (-pad - 3 * dx, params["geometry.tank_length"] + pad + 3 * dx), (-pad - 3 * dx, top)
 
 
+def column_height(params: dict, info: dict) -> float:
+    """The water column's height H (m): the built column's (``info``), else the case's key."""
+    return float(info.get("column_height", params.get("geometry.column_height", 0.0)) or 0.0)
+
+
+def pressure_scale(params: dict, info: dict) -> tuple[float, float]:
+    """The fields figure's pressure scale: 0 to rho0 g H, the hydrostatic pressure at the foot of
+    the column at t = 0 (the collapsing water stays below it, but for the impacts on a wall)."""
+    top = params["physics.rho0"] * params["physics.gravity"] * column_height(params, info)
+    return 0.0, float(top) if top > 0 else 1.0
+
+
 def speed_scale(params: dict, info: dict, field: str) -> tuple[float, float] | None:
     """The animation's colour scale for the speed, known before the run: 0 to sqrt(2 g H), the
     speed of a free fall from the column height H (the flow stays below it)."""
-    height = info.get("column_height", params.get("geometry.column_height"))
+    height = column_height(params, info)
     if field != "speed" or not height:
         return None
     return 0.0, float(math.sqrt(2.0 * params["physics.gravity"] * height))
