@@ -177,7 +177,7 @@ def _panel_key(params: dict, summary: dict, fields: dict, field: str, limits, dp
     import matplotlib
     import PIL
 
-    from .. import __version__
+    from .._version import __version__
     digest = hashlib.sha256()
     frame = presentation(params.get("case", "")).frame_limits
     sources = [sys.modules[__name__], sys.modules[scatter_particles.__module__]]
