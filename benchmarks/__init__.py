@@ -70,7 +70,7 @@ def build_parser(prog: str = "python -m benchmarks") -> argparse.ArgumentParser:
     p.add_argument("--sizes", type=_int_list, default=list(DEFAULT_SIZES), metavar="N,...",
                    help="particle counts of the step and search sections (default 1e3,1e4,1e5,1e6)")
     p.add_argument("--steps", type=int, default=0, metavar="N",
-                   help="steps per step measurement (default: about 1e7 particle-steps, 10 to 5000)")
+                   help="steps per step measurement (default: about 1e7 particle-steps, 100 to 5000)")
     p.add_argument("--integrators", type=lambda s: [v for v in s.split(",") if v],
                    default=list(DEFAULT_INTEGRATORS), metavar="NAMES",
                    help="integrators of the step section (default predictor_corrector,symplectic)")

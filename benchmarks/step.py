@@ -68,8 +68,12 @@ def size_label(n: int) -> str:
 
 
 def steps_for(n_particles: int) -> int:
-    """About 1e7 particle-steps per measurement, between 10 and 5000 steps."""
-    return int(min(5000, max(10, round(1e7 / n_particles))))
+    """About 1e7 particle-steps per measurement, between 100 and 5000 steps. Each measurement is
+    one compiled call, which starts by sorting the particles and building their pair lists (as
+    every call of a run does): at least 100 steps share that build at every size, so that 1e5
+    and 1e6 particles compare per particle on the same terms (with 10 steps at 1e6, the build
+    was a tenth of each step's time)."""
+    return int(min(5000, max(100, round(1e7 / n_particles))))
 
 
 def count_pairs(case) -> int:
