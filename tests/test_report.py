@@ -156,8 +156,9 @@ def test_a_panel_from_the_cache_paints_the_frames_of_one_drawn_anew(run_dir, tmp
     """A particle panel's background is drawn once and kept in the cache folder; a panel read back
     from there paints, pixel for pixel, the frames of one Matplotlib draws anew (at the frames' 72
     dpi and the figures' 120). Another colour scale is another background, not the kept one; a
-    damaged cache file is drawn around (and written anew). Fails when the cache keeps too little of
-    the painter (e.g. the disc's shift or the title's place)."""
+    damaged cache file is drawn around (and written anew); the cache keeps the PANELS_KEPT used
+    last. Fails when the cache keeps too little of the painter (e.g. the disc's shift or the
+    title's place), and without the pruning."""
     import numpy as np
     from sphlab.io.snapshots import read_snapshot
     from sphlab.particles import FLUID
@@ -186,6 +187,13 @@ def test_a_panel_from_the_cache_paints_the_frames_of_one_drawn_anew(run_dir, tmp
     mended = animation.cached_panel(params, summary, fields, "speed", (0.0, 0.5), dpi=72, title="a title")
     assert mended.figure is not None
     assert animation.cached_panel(params, summary, fields, "speed", (0.0, 0.5), dpi=72, title="a title").figure is None
+    # the cache keeps the backgrounds used last, PANELS_KEPT of them
+    monkeypatch.setattr(animation, "PANELS_KEPT", 2)
+    before = set(kept.glob("*.npz"))
+    newest = [animation.cached_panel(params, summary, fields, "speed", (0.0, top), dpi=72, title="a title")
+              for top in (2.0, 3.0)]
+    assert all(painter.figure is not None for painter in newest)
+    assert len(list(kept.glob("*.npz"))) == 2 and not (set(kept.glob("*.npz")) & before)
 
 
 def test_the_fields_figure_is_the_same_from_the_cache_and_on_the_physical_scales(run_dir, tmp_path, monkeypatch):

@@ -7,6 +7,7 @@ the snapshots are written) or from the snapshot files afterwards (:func:`animate
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -163,6 +164,10 @@ PANEL_CACHE = "panels"
 """The folder of the particle panels' backgrounds under the cache folder
 (:func:`sphlab._cache.cache_root`, beside the compiled kernels): :func:`cached_panel`."""
 
+PANELS_KEPT = 64
+"""Backgrounds the cache keeps at most (those used last; one of the dam break's fields figure is
+0.8 MB): each run of other settings adds its own."""
+
 
 def _panel_key(params: dict, summary: dict, fields: dict, field: str, limits, dpi: int, title: str,
                width: float) -> str:
@@ -210,7 +215,12 @@ def cached_panel(params: dict, summary: dict, fields: dict, field: str, limits: 
     path = cache_root() / PANEL_CACHE / f"{_panel_key(params, summary, fields, field, limits, dpi, title, width)}.npz"
     try:
         with np.load(path) as saved:
-            return FramePainter.from_state(saved)
+            painter = FramePainter.from_state(saved)
+        try:
+            os.utime(path)  # (used now: the pruning keeps it)
+        except OSError:
+            pass
+        return painter
     except Exception:  # not there yet (or unreadable: drawn again, and written anew)
         pass
     painter = particle_panel(params, summary, fields, field, limits, dpi=dpi, title=title, width=width)
@@ -219,9 +229,25 @@ def cached_panel(params: dict, summary: dict, fields: dict, field: str, limits: 
         try:
             with atomic_path(path) as tmp:
                 np.savez(tmp, **state)
+            _prune_panels(path.parent)
         except OSError:  # a read-only cache: the next run draws it again
             pass
     return painter
+
+
+def _prune_panels(folder: Path) -> None:
+    """Remove all but the :data:`PANELS_KEPT` backgrounds used last from ``folder``."""
+    def used(path: Path) -> float:
+        try:
+            return path.stat().st_mtime
+        except OSError:  # (removed meanwhile by another run)
+            return 0.0
+    kept = sorted(folder.glob("*.npz"), key=used, reverse=True)
+    for path in kept[PANELS_KEPT:]:
+        try:
+            path.unlink()
+        except OSError:
+            pass
 
 
 # the fixed margins of a particle panel (inches): tick labels and axis label on the left and at
