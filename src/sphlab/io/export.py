@@ -211,8 +211,9 @@ def write_vtu(run_dir: str | os.PathLike, snapshot: str | os.PathLike, compressi
     import meshio
 
     if compression not in VTK_COMPRESSIONS:
-        raise ValueError(f"output.vtk_compression must be one of {', '.join(map(repr, VTK_COMPRESSIONS))}, "
-                         f"got {compression!r}")
+        from ..config import CaseError
+        raise CaseError(f"output.vtk_compression = {compression!r} is not accepted; expected one of "
+                        + ", ".join(f'"{c}"' for c in VTK_COMPRESSIONS))
 
     t, _, data = read_snapshot(snapshot)
     name = f"snapshot_{snapshot_index(Path(snapshot)):04d}.vtu"

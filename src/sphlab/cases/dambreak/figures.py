@@ -44,7 +44,8 @@ def fields_figure(run_dir: Path) -> list[Path]:
     # background Matplotlib draws once per column, at fixed margins, and which the cache keeps for
     # the next run (post.animation.cached_panel): 0.06 s of CPU for the figure, 0.3 s with the two
     # backgrounds drawn, 1.1-1.3 s for six panels of Matplotlib scatters
-    columns = [("p", "pressure", pressure_scale(params, info)), ("speed", "speed", speed_scale(params, info, "speed") or (0.0, 1.0))]
+    columns = [("p", "pressure", pressure_scale(params, info)),
+               ("speed", "speed", speed_scale(params, info, "speed") or (0.0, 1.0))]
     first = rows[0][2]
     painters = [cached_panel(dict(params, case="dambreak"), summary, first, name, limits, dpi=DPI,
                              width=7.5, title=f"{word}, t = {rows[0][0]:.3g} s")
