@@ -221,6 +221,26 @@ def test_export_vtk_compression_follows_the_run(run):
         export_vtk(run_dir, compression="lz4")
 
 
+def test_a_run_writes_its_paraview_files_as_its_case_asks(tmp_path, capsys):
+    """The run's hooks pass output.vtk_compression on: a tiny plate run with "zlib" writes zlib
+    files (the default writes none: the test above); `sphlab export` of a run whose case.toml
+    holds a value it does not accept is a one-line error naming the key, exit status 2."""
+    from sphlab.cli import main
+    out = tmp_path / "plate"
+    sphlab.run(sphlab.load_case("plate", overrides={"geometry.np": 8, "time.t_end": 0.002, "output.every": 0.001,
+                                                    "output.plots": False, "output.vtk_compression": "zlib"}),
+               out=out, progress=False)
+    files = sorted((out / "export" / "vtk").glob("*.vtu"))
+    assert len(files) == 3
+    assert all('compressor="vtkZLibDataCompressor"' in f.read_text()[:400] for f in files)
+    case = (out / "case.toml").read_text()
+    (out / "case.toml").write_text(case.replace('vtk_compression = "zlib"', 'vtk_compression = ["zlib"]'))
+    capsys.readouterr()
+    assert main(["export", str(out), "--format", "vtk"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "output.vtk_compression" in err and '"none", "zlib"' in err
+
+
 def test_atomic_success_leaves_no_temporary(tmp_path):
     target = tmp_path / "sub" / "summary.json"
     atomic_write_json(target, {"a": np.float64(np.nan), "b": np.arange(3), "c": [np.inf, 1.5],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 from pathlib import Path
@@ -175,6 +176,13 @@ def test_a_panel_from_the_cache_paints_the_frames_of_one_drawn_anew(run_dir, tmp
         assert first.figure is not None  # (drawn: nothing was kept yet)
         again = animation.cached_panel(params, summary, fields, "speed", (0.0, 0.5), dpi=dpi, title="a title")
         assert again.figure is None  # read from the cache
+        for name in ("clip", "shift", "stamp", "title_at", "title_colour", "height"):  # all that paint() reads
+            assert getattr(again, name) == getattr(drawn, name), name
+        for name in ("background", "table"):
+            assert np.array_equal(getattr(again, name), getattr(drawn, name)), name
+        assert np.array_equal(again.to_pixels.get_matrix(), drawn.to_pixels.get_matrix())
+        assert (again.norm.vmin, again.norm.vmax) == (drawn.norm.vmin, drawn.norm.vmax)
+        assert (again.font.path, again.font.size) == (drawn.font.path, drawn.font.size)
         for painter in (first, again):
             for title in ("a title", "t = 0.040 s"):
                 assert np.array_equal(painter.paint(fields["x"][fluid], fields["speed"][fluid], title),
@@ -182,6 +190,15 @@ def test_a_panel_from_the_cache_paints_the_frames_of_one_drawn_anew(run_dir, tmp
     assert len(list(kept.glob("*.npz"))) == 2
     other = animation.cached_panel(params, summary, fields, "speed", (0.0, 1.0), dpi=72, title="a title")
     assert other.figure is not None and other.norm.vmax == 1.0 and len(list(kept.glob("*.npz"))) == 3
+    # the same places on the same scale, but values beyond it: the colour bar's arrow, another background
+    faster = dict(fields, speed=fields["speed"] * 100.0)
+    arrow = animation.cached_panel(params, summary, faster, "speed", (0.0, 1.0), dpi=72, title="a title")
+    assert arrow.figure is not None and len(list(kept.glob("*.npz"))) == 4
+    # a read marks its file used (the pruning keeps the backgrounds used last)
+    for path in kept.glob("*.npz"):
+        os.utime(path, (1.0, 1.0))
+    animation.cached_panel(params, summary, fields, "speed", (0.0, 1.0), dpi=72, title="a title")
+    assert sorted(path.stat().st_mtime > 1.0 for path in kept.glob("*.npz")) == [False, False, False, True]
     for path in kept.glob("*.npz"):
         path.write_bytes(b"not a panel")
     mended = animation.cached_panel(params, summary, fields, "speed", (0.0, 0.5), dpi=72, title="a title")
@@ -194,6 +211,28 @@ def test_a_panel_from_the_cache_paints_the_frames_of_one_drawn_anew(run_dir, tmp
               for top in (2.0, 3.0)]
     assert all(painter.figure is not None for painter in newest)
     assert len(list(kept.glob("*.npz"))) == 2 and not (set(kept.glob("*.npz")) & before)
+
+
+def test_a_panel_whose_frame_has_no_source_file_is_drawn_each_time(run_dir, tmp_path, monkeypatch):
+    """A case's frame defined where no source file holds it (a notebook, ``python -c``) cannot be
+    part of the cache's key: its panel is drawn each time and nothing is kept (it was an
+    AttributeError)."""
+    import sys
+    import types
+    from sphlab.io.snapshots import read_snapshot
+    from sphlab.post.presentation import Presentation
+    monkeypatch.setenv("SPHLAB_CACHE_DIR", str(tmp_path / "cache"))
+    fileless = types.ModuleType("a_notebook")
+    exec("def frame(params, dx):\n    return (-0.05, 0.45), (-0.05, 0.2)\n", fileless.__dict__)
+    monkeypatch.setitem(sys.modules, "a_notebook", fileless)
+    monkeypatch.setattr(animation, "presentation", lambda case, definition=None: Presentation(frame_limits=fileless.frame))
+    params, summary = run_folder.load_run(run_dir)
+    fields = read_snapshot(run_folder.snapshot_times(run_dir)[0][-1])[2]
+    for _ in range(2):
+        painter = animation.cached_panel(dict(params, case="mine"), summary, fields, "speed", (0.0, 1.0), dpi=72,
+                                         title="t")
+        assert painter.figure is not None
+    assert not (tmp_path / "cache" / animation.PANEL_CACHE).exists()
 
 
 def test_the_fields_figure_is_the_same_from_the_cache_and_on_the_physical_scales(run_dir, tmp_path, monkeypatch):

@@ -210,7 +210,7 @@ def write_vtu(run_dir: str | os.PathLike, snapshot: str | os.PathLike, compressi
     :data:`VTK_COMPRESSIONS`."""
     import meshio
 
-    if compression not in VTK_COMPRESSIONS:
+    if not isinstance(compression, str) or compression not in VTK_COMPRESSIONS:
         from ..config import CaseError
         raise CaseError(f"output.vtk_compression = {compression!r} is not accepted; expected one of "
                         + ", ".join(f'"{c}"' for c in VTK_COMPRESSIONS))

@@ -17,7 +17,8 @@ from ..io.atomic import atomic_path
 from ..io.run_folder import ANIMATION_NAME, load_run, snapshot_times
 from ..io.snapshots import read_snapshot
 from ..particles import FLUID
-from .plotting import colour_limits, default_field, field_label, field_values, frame_limits, scatter_particles, spacing
+from .plotting import (colour_bar_extend, colour_limits, default_field, field_label, field_values, frame_limits,
+                       scatter_particles, spacing)
 from .presentation import presentation
 
 ANIMATION_FRAMES = 30  # frames of the animation a run writes
@@ -170,10 +171,12 @@ PANELS_KEPT = 64
 
 
 def _panel_key(params: dict, summary: dict, fields: dict, field: str, limits, dpi: int, title: str,
-               width: float) -> str:
+               width: float) -> str | None:
     """The name of a panel's background in the cache: a hash of everything it is drawn from (the
-    arguments of :func:`particle_panel`, the particles' places and kinds, Matplotlib's settings,
-    the versions of the libraries and the source of the modules that draw it)."""
+    arguments of :func:`particle_panel`, the particles' places and kinds, the colour bar's arrows,
+    Matplotlib's settings and font, the versions of the libraries and the source of the modules
+    that draw it); None where a module that draws it has no source file to hash (a case's frame
+    defined in a notebook): that panel is drawn each time."""
     import hashlib
     import inspect
     import json
@@ -181,25 +184,32 @@ def _panel_key(params: dict, summary: dict, fields: dict, field: str, limits, dp
 
     import matplotlib
     import PIL
+    from matplotlib import font_manager
 
     from .._version import __version__
     digest = hashlib.sha256()
     frame = presentation(params.get("case", "")).frame_limits
     sources = [sys.modules[__name__], sys.modules[scatter_particles.__module__]]
-    if frame is not None and inspect.getmodule(frame) is not None:
+    if frame is not None:
         sources.append(inspect.getmodule(frame))
+    files = [getattr(module, "__file__", None) for module in sources]
+    if not all(files):
+        return None
+    fluid = fields["kind"] == FLUID
     parts = [__version__, matplotlib.__version__, PIL.__version__, np.__version__,
              repr(sorted((k, repr(v)) for k, v in dict.items(matplotlib.rcParams))),
+             font_manager.findfont(font_manager.FontProperties()),
              json.dumps(params, sort_keys=True, default=repr),
              json.dumps(summary.get("info", {}), sort_keys=True, default=repr),
-             field, repr([float(v) for v in limits]), repr(int(dpi)), title, repr(float(width))]
+             field, repr([float(v) for v in limits]), repr(int(dpi)), title, repr(float(width)),
+             colour_bar_extend(field_values(fields, field)[fluid], limits[0], limits[1])]
     for part in parts:
         digest.update(part.encode("utf-8", "surrogatepass") + b"\0")
     for name in ("x", "kind"):
         array = np.ascontiguousarray(fields[name])
         digest.update(f"{array.dtype.str}{array.shape}".encode() + array.tobytes())
-    for module in sources:
-        digest.update(Path(module.__file__).read_bytes())
+    for file in files:
+        digest.update(Path(file).read_bytes())
     return digest.hexdigest()[:40]
 
 
@@ -212,7 +222,13 @@ def cached_panel(params: dict, summary: dict, fields: dict, field: str, limits: 
     fields figure two backgrounds (0.1-0.15 s of CPU each at 120 dpi) and the animation one, at the
     end of each run after the first. A cache that cannot be read or written is drawn around."""
     from .._cache import cache_root
-    path = cache_root() / PANEL_CACHE / f"{_panel_key(params, summary, fields, field, limits, dpi, title, width)}.npz"
+    try:
+        key = _panel_key(params, summary, fields, field, limits, dpi, title, width)
+    except OSError:  # a source file that cannot be read
+        key = None
+    if key is None:
+        return particle_panel(params, summary, fields, field, limits, dpi=dpi, title=title, width=width)
+    path = cache_root() / PANEL_CACHE / f"{key}.npz"
     try:
         with np.load(path) as saved:
             painter = FramePainter.from_state(saved)
@@ -242,7 +258,7 @@ def _prune_panels(folder: Path) -> None:
             return path.stat().st_mtime
         except OSError:  # (removed meanwhile by another run)
             return 0.0
-    kept = sorted(folder.glob("*.npz"), key=used, reverse=True)
+    kept = sorted((p for p in folder.glob("*.npz") if not p.name.startswith(".")), key=used, reverse=True)
     for path in kept[PANELS_KEPT:]:
         try:
             path.unlink()

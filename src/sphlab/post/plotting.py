@@ -143,6 +143,15 @@ def marker_area(ax, dx: float) -> float:
     return float(np.clip((0.95 * dx * per_m) ** 2, 0.2, 400.0))
 
 
+def colour_bar_extend(values: np.ndarray, vmin, vmax) -> str:
+    """The colour bar's arrows: "min", "max" or "both" where ``values`` go below ``vmin`` or above
+    ``vmax``, else "neither"."""
+    if vmin is None or vmax is None or not values.size:
+        return "neither"
+    return {(False, False): "neither", (True, False): "min", (False, True): "max",
+            (True, True): "both"}[(bool(values.min() < vmin), bool(values.max() > vmax))]
+
+
 def scatter_particles(ax, fields, field: str, label: str, cmap="viridis", vmin=None, vmax=None, s=None, dx=None,
              colorbar=True, marker="o", cax=None):
     """Particles coloured by a field; walls (kind != fluid) in grey. ``s`` (points²) or ``dx``
@@ -159,10 +168,7 @@ def scatter_particles(ax, fields, field: str, label: str, cmap="viridis", vmin=N
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     if colorbar:
-        extend = "neither"
-        if vmin is not None and vmax is not None and values.size:
-            extend = {(False, False): "neither", (True, False): "min", (False, True): "max",
-                      (True, True): "both"}[(bool(values.min() < vmin), bool(values.max() > vmax))]
+        extend = colour_bar_extend(values, vmin, vmax)
         if cax is not None:
             ax.figure.colorbar(sc, cax=cax, label=label, extend=extend)
         else:
