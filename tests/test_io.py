@@ -219,6 +219,9 @@ def test_export_vtk_compression_follows_the_run(run):
             assert np.array_equal(again.point_data[name], mesh.point_data[name]), name
     with pytest.raises(ValueError, match="output.vtk_compression"):
         export_vtk(run_dir, compression="lz4")
+    from sphlab.cases.base import COMMON_SCHEMA
+    from sphlab.io.export import VTK_COMPRESSIONS
+    assert COMMON_SCHEMA["output.vtk_compression"].choices == tuple(VTK_COMPRESSIONS)  # a case accepts what is written
 
 
 def test_a_run_writes_its_paraview_files_as_its_case_asks(tmp_path, capsys):

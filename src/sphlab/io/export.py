@@ -210,10 +210,8 @@ def write_vtu(run_dir: str | os.PathLike, snapshot: str | os.PathLike, compressi
     :data:`VTK_COMPRESSIONS`."""
     import meshio
 
-    if not isinstance(compression, str) or compression not in VTK_COMPRESSIONS:
-        from ..config import CaseError
-        raise CaseError(f"output.vtk_compression = {compression!r} is not accepted; expected one of "
-                        + ", ".join(f'"{c}"' for c in VTK_COMPRESSIONS))
+    from ..config import Param
+    compression = Param("none", "", choices=tuple(VTK_COMPRESSIONS)).check("output.vtk_compression", compression)
 
     t, _, data = read_snapshot(snapshot)
     name = f"snapshot_{snapshot_index(Path(snapshot)):04d}.vtu"
