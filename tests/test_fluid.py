@@ -1,4 +1,4 @@
-"""Tests of the weakly compressible scheme (sphlab.schemes.fluid) and of its pair functions (sphlab.physics).
+"""Tests of the weakly compressible scheme (sphlab.schemes.wcsph) and of its pair functions (sphlab.physics).
 
 Each tolerance is stated and justified next to its assertion. The rates are computed by
 WeaklyCompressible.evaluate (the sort by cell with the equation of state, the wall and fluid sums,
@@ -16,7 +16,7 @@ import pytest
 
 import sphlab
 from sphlab.boundaries import reflect_off_planes
-from sphlab.schemes.fluid import FluidParams, WeaklyCompressible
+from sphlab.schemes.wcsph import FluidParams, WeaklyCompressible
 from sphlab.integrators import INTEGRATORS, stable_step
 from sphlab.kernels import KERNELS, get_kernel
 from sphlab.neighbours import neighbour_lists
@@ -681,7 +681,7 @@ def test_sort_by_the_fluids_window_gives_the_all_pairs_rates():
     are those of the direct (all-pairs) search, to round-off: the sums run in another order
     (1e-10 of each field's scale; missing neighbours, or a wall pressure left at zero, are of
     order one)."""
-    from sphlab.schemes import fluid
+    from sphlab.schemes import wcsph as fluid
     results = {}
     for search in ("grid", "direct"):
         case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008, "neighbours.search": search})
@@ -744,7 +744,7 @@ def test_pair_lists_with_a_skin_give_the_rates_of_lists_built_every_step():
     6e-13 kg/m^3 after 600 steps). A pair within the support missing from a list (lists kept too
     long, or built too short) changes a particle's rates by a whole pair's share, ~1e-2 of them,
     and the fields by far more than the 1e-9 of their scales allowed here."""
-    from sphlab.schemes.fluid import NEIGHBOUR_SKIN
+    from sphlab.schemes.wcsph import NEIGHBOUR_SKIN
     every, _, builds_every = dambreak_steps(600, 0.0)
     kept, _, builds_kept = dambreak_steps(600, NEIGHBOUR_SKIN)
     for name, scale in (("x", 0.5), ("v", 1.0), ("rho", 1000.0)):
@@ -788,7 +788,7 @@ def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else():
     pairs, by brute force), itself left out, and with ``skip_kind`` without that kind; no list
     holds an entry twice. (Counting and filling are separate passes: a list filled short would
     hold stale entries, one filled long would overwrite its neighbour's.)"""
-    from sphlab.schemes import fluid
+    from sphlab.schemes import wcsph as fluid
     case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008})
     scheme, particles = case.scheme, case.particles
     water = particles.kind == FLUID

@@ -27,7 +27,7 @@ from hypothesis import strategies as st  # noqa: E402
 from sphlab.cases import builtin_cases, resolve_case  # noqa: E402
 from sphlab.config import CaseError, parse_set  # noqa: E402
 from sphlab.cli import main  # noqa: E402
-from sphlab.schemes.fluid import WeaklyCompressible  # noqa: E402
+from sphlab.schemes.wcsph import WeaklyCompressible  # noqa: E402
 from sphlab.schemes.heat import HeatConduction  # noqa: E402
 
 CASES = builtin_cases()

@@ -3,11 +3,11 @@
 Two levels:
 
 * the update functions of :mod:`sphlab.integrators` (``drift_kick``, ``symplectic_corrector``),
-  composed into one step per integrator as :func:`sphlab.schemes.fluid.advance_fluid` composes them,
+  composed into one step per integrator as :func:`sphlab.schemes.wcsph.advance_fluid` composes them,
   drive a harmonic oscillator (x'' = -w^2 x), an exponentially relaxing density
   (rho' = -lam rho) and an energy with a closed form (e' = v . x, so e = e0 + (|x|^2 - |x0|^2)/2);
   the error against the exact solution at a fixed time must fall as dt^order;
-* :meth:`sphlab.schemes.fluid.WeaklyCompressible.advance` itself (the compiled time loop with the SPH
+* :meth:`sphlab.schemes.wcsph.WeaklyCompressible.advance` itself (the compiled time loop with the SPH
   rates) on a small free blob of water: the states at dt, dt/2, dt/4 converge at the same order,
   and the total energy (kinetic + internal + potential) is conserved to that order.
 
@@ -24,7 +24,7 @@ import pytest
 
 from sphlab.physics.models import (CSPM, ArtificialViscosity, DensityDiffusion, FluidModel, FreeSurface,
                                    LaminarViscosity, Smoothing, TaitEOS, TimeStepping, Walls)
-from sphlab.schemes.fluid import WeaklyCompressible
+from sphlab.schemes.wcsph import WeaklyCompressible
 from sphlab.integrators import INTEGRATORS, drift_kick, symplectic_corrector
 from sphlab.kernels import get_kernel
 from sphlab.particles import FLUID, Particles

@@ -94,7 +94,7 @@ def test_a_run_executes_the_cache_files_code_even_on_a_cold_cache(tmp_path):
     import os
     import subprocess
     import sys
-    script = ("import sys, sphlab; from sphlab import _jit; from sphlab.schemes import fluid; "
+    script = ("import sys, sphlab; from sphlab import _jit; from sphlab.schemes import wcsph as fluid; "
               "sphlab.run(sphlab.load_case('dambreak', overrides={'geometry.dx': 0.0114, 'geometry.tank_length': 0.3, "
               "'time.t_end': 0.002, 'output.plots': False, 'output.vtk': False}), out=sys.argv[1]); "
               "print(sum(fluid.advance_fluid._cache_misses.values()), sum(fluid.evaluate_once._cache_misses.values()), "
@@ -201,7 +201,7 @@ def test_neighbour_lists_are_wide_enough_for_a_full_block():
     """The per-thread neighbour lists of the pair loops hold every candidate of a block of
     (2 REACH + 1)^2 cells: the work array when its width suffices, a wider one otherwise (the
     loops write without bounds checks, so a list too short would overwrite memory silently)."""
-    from sphlab.schemes.fluid import NEAR_WIDTH, near_buffer
+    from sphlab.schemes.wcsph import NEAR_WIDTH, near_buffer
     from sphlab.neighbours import REACH
     block = (2 * REACH + 1) ** 2
     near = np.zeros((2, NEAR_WIDTH), np.int64)

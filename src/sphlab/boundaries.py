@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit
+from .vectors import dot, load, scale, store, sub
 
 WALL_FIXED, WALL_ADAMI = 0, 1
 WALL_MODELS = {"fixed": WALL_FIXED, "adami": WALL_ADAMI}
@@ -71,8 +72,16 @@ def lennard_jones_ab(r, d, r0):
     return d * (q4 * q4 * q4 - q4) / (r * r)
 
 
+@jit(inline=True)
+def plane_distance(x_a, planes, k, dim):
+    """Signed distance of the point ``x_a`` from collision plane ``k`` (a row of ``planes``: a
+    point of the plane, then its inward unit normal; 2 dim numbers), and the normal."""
+    normal = load(planes[:, dim:], k, dim)
+    return dot(sub(x_a, load(planes, k, dim)), normal), normal
+
+
 @jit()
-def reflect_off_planes(x, v, kind, planes, restitution):
+def reflect_off_planes(x, v, kind, planes, restitution, dim=2):
     """Collision walls: a fluid particle behind a plane (point p, inward normal n) is put back by
     mirroring its penetration depth, scaled by the restitution coefficient e, and its normal
     velocity becomes -e v_n (the paper's geometric walls)."""
@@ -80,13 +89,10 @@ def reflect_off_planes(x, v, kind, planes, restitution):
         if kind[a] != 0:
             continue
         for k in range(planes.shape[0]):
-            nx = planes[k, 2]
-            ny = planes[k, 3]
-            d = (x[a, 0] - planes[k, 0]) * nx + (x[a, 1] - planes[k, 1]) * ny
+            d, normal = plane_distance(load(x, a, dim), planes, k, dim)
             if d < 0.0:
-                x[a, 0] -= (1.0 + restitution) * d * nx
-                x[a, 1] -= (1.0 + restitution) * d * ny
-                vn = v[a, 0] * nx + v[a, 1] * ny
+                store(x, a, sub(load(x, a, dim), scale((1.0 + restitution) * d, normal)))
+                v_a = load(v, a, dim)
+                vn = dot(v_a, normal)
                 if vn < 0.0:
-                    v[a, 0] -= (1.0 + restitution) * vn * nx
-                    v[a, 1] -= (1.0 + restitution) * vn * ny
+                    store(v, a, sub(v_a, scale((1.0 + restitution) * vn, normal)))

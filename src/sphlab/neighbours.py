@@ -33,7 +33,8 @@ _MAX_CELLS_PER_PARTICLE = 16
 
 @dataclass
 class CellGrid:
-    """A cell grid over a fixed box. ``nx``, ``ny`` include the REACH ghost layers."""
+    """A cell grid over a fixed box of 2 or 3 axes. ``nx``, ``ny``, ``nz`` include the REACH
+    ghost layers (``nz`` = 1 for a 2D box)."""
 
     origin: np.ndarray  # lower-left corner of the first real cell (m)
     cell_size: float
@@ -42,6 +43,7 @@ class CellGrid:
     cell_start: np.ndarray  # (nx*ny + 1,) start of each cell's run in ``order``
     order: np.ndarray  # particle indices sorted by cell
     cell_of: np.ndarray  # cell index of each particle
+    nz: int = 1
 
     @classmethod
     def for_box(cls, lower, upper, radius: float, n: int, method: str = "grid", bins: bool = True,
@@ -57,24 +59,27 @@ class CellGrid:
         lower = np.asarray(lower, dtype=np.float64)
         upper = np.asarray(upper, dtype=np.float64)
         span = float(np.max(upper - lower))
+        dim = len(lower)
+        if dim not in (2, 3) or (bins and dim != 2):
+            raise ValueError(f"a cell grid has 2 or 3 axes (bins: 2), got {dim}")
         if method == "direct":
             cell_size = max(span, radius) * 2.0 + 1.0
-            ncx = ncy = 1
+            counts = [1] * dim
         else:
             cell_size = radius / REACH * _CELL_MARGIN
             # at most ~_MAX_CELLS_PER_PARTICLE cells per particle: a few far-apart particles would
             # otherwise ask for an enormous grid of empty cells; wider cells stay correct (they
             # only hold more candidates)
-            side = math.sqrt(_MAX_CELLS_PER_PARTICLE * n + spare_cells)
+            cells = _MAX_CELLS_PER_PARTICLE * n + spare_cells
+            side = math.sqrt(cells) if dim == 2 else math.cbrt(cells)
             cell_size = max(cell_size, span / (side - 1.0))
-            ncx = max(1, int(np.ceil((upper[0] - lower[0]) / cell_size)) + 1)
-            ncy = max(1, int(np.ceil((upper[1] - lower[1]) / cell_size)) + 1)
-        nx, ny = ncx + 2 * REACH, ncy + 2 * REACH
+            counts = [max(1, int(np.ceil((upper[d] - lower[d]) / cell_size)) + 1) for d in range(dim)]
+        nx, ny, nz = (c + 2 * REACH for c in counts + [1 - 2 * REACH] * (3 - dim))
         ncell, nb = (nx * ny, n) if bins else (0, 0)
         return cls(
             origin=lower.copy(), cell_size=float(cell_size), nx=nx, ny=ny,
             cell_start=np.zeros(ncell + 1, dtype=np.int64),
-            order=np.zeros(nb, dtype=np.int64), cell_of=np.zeros(nb, dtype=np.int64),
+            order=np.zeros(nb, dtype=np.int64), cell_of=np.zeros(nb, dtype=np.int64), nz=nz,
         )
 
     def build(self, x: np.ndarray) -> None:
@@ -105,6 +110,34 @@ def block_row(cell_start, cell, nx, dj):
     with this, row by row, ``for dj in range(-REACH, REACH + 1)``."""
     row = cell + dj * nx
     return cell_start[row - REACH], cell_start[row + REACH + 1]
+
+
+@jit(inline=True)
+def axis_cell(x_d, origin_d, cell_size, n_d):
+    """Cell number along one axis (of ``n_d`` cells, ghost layers included) of the coordinate
+    ``x_d``, clamped into the real cells: the per-axis rule of :func:`cell_coords`, for a grid
+    of 2 or 3 axes."""
+    i = int(np.floor((x_d - origin_d) / cell_size)) + REACH
+    return min(max(i, REACH), n_d - 1 - REACH)
+
+
+@jit(inline=True)
+def block_rows(dim):
+    """Rows of cells in the block around a cell: (2 REACH + 1)^(dim - 1), each a contiguous run
+    of cells along x (cells numbered x fastest, then y, then z)."""
+    return (2 * REACH + 1) ** (dim - 1)
+
+
+@jit(inline=True)
+def block_row_of(cell_start, cell, row, nx, nxy, dim):
+    """Index range ``[lo, hi)`` (in cell order) of row ``row`` (0 .. :func:`block_rows` - 1) of
+    the block of (2 REACH + 1)^dim cells around ``cell``, in a grid of ``nx`` cells along x and
+    ``nxy`` in a layer of constant z: rows by increasing y, then z, so that the block is walked
+    in memory order. In 2D, row r is :func:`block_row`'s ``dj = r - REACH``."""
+    dj = row % (2 * REACH + 1) - REACH
+    dk = row // (2 * REACH + 1) - REACH * (dim - 2)
+    start = cell + dj * nx + dk * nxy
+    return cell_start[start - REACH], cell_start[start + REACH + 1]
 
 
 @jit()

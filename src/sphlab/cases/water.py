@@ -10,7 +10,7 @@ import numpy as np
 from ..boundaries import WALL_MODELS, wall_layers, wall_line
 from ..config import CaseError, Param
 from ..integrators import INTEGRATORS
-from ..schemes.fluid import DENSITY_DIFFUSION
+from ..schemes.wcsph import DENSITY_DIFFUSION
 from ..kernels import get_kernel
 from ..particles import VIRTUAL, WALL
 from ..physics.eos import tait_b, tait_c0

@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from numba.extending import overload
+
 from .._jit import jit
+from ..vectors import add, load, negate, outer, scale, sub, zero_matrix
 
 
 @jit(inline=True)
@@ -35,36 +38,62 @@ def invert_2x2(m00, m01, m10, m11):
 
 
 @jit(inline=True)
-def cspm_moment_ab(volume_b, gw0, gw1, rx, ry):
+def invert_3x3(m00, m01, m02, m10, m11, m12, m20, m21, m22):
+    """Inverse of the 3D CSPM moment matrix (row-major), by its adjugate; the identity where it
+    is ill-conditioned, by the rule of :func:`invert_2x2` in three dimensions: trace > 0.3
+    (a tenth of the bulk's 3) and 27 det / trace^3 > 0.2 (the product of the eigenvalues against
+    the cube of their mean)."""
+    c00 = m11 * m22 - m12 * m21
+    c01 = m12 * m20 - m10 * m22
+    c02 = m10 * m21 - m11 * m20
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    trace = m00 + m11 + m22
+    if trace < 0.3 or 27.0 * det < 0.2 * trace * trace * trace:
+        return 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    inv = 1.0 / det
+    return (c00 * inv, (m02 * m21 - m01 * m22) * inv, (m01 * m12 - m02 * m11) * inv,
+            c01 * inv, (m00 * m22 - m02 * m20) * inv, (m02 * m10 - m00 * m12) * inv,
+            c02 * inv, (m01 * m20 - m00 * m21) * inv, (m00 * m11 - m01 * m10) * inv)
+
+
+def invert_moments(m):
+    """The inverse CSPM moment matrix of the row-major matrix ``m`` (4 or 9 entries):
+    :func:`invert_2x2` or :func:`invert_3x3`."""
+    return invert_2x2(*m) if len(m) == 4 else invert_3x3(*m)
+
+
+@overload(invert_moments, inline="always")
+def _invert_moments(m):
+    if m.count == 4:
+        return lambda m: invert_2x2(m[0], m[1], m[2], m[3])
+    return lambda m: invert_3x3(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8])
+
+
+@jit(inline=True)
+def cspm_moment_ab(volume_b, grad_w, r_ab):
     """One pair of the CSPM moment matrix M_ij = sum_b V_b d_i W_ab (x_b - x_a)_j
-    (Chen, Beraun & Carney 1999), with x_b - x_a = -r_ab: returns (M00, M01, M10, M11) of the pair."""
-    return -(volume_b * gw0 * rx), -(volume_b * gw0 * ry), -(volume_b * gw1 * rx), -(volume_b * gw1 * ry)
+    (Chen, Beraun & Carney 1999), with x_b - x_a = -r_ab: the dim x dim matrix of the pair,
+    row-major."""
+    return negate(outer(scale(volume_b, grad_w), r_ab))
 
 
 @jit()
 def cspm_gradient(x, f, volume, h, w, dwdr, a, neighbours):
-    """CSPM gradient of the field ``f`` at particle ``a`` over the listed ``neighbours``:
+    """CSPM gradient of the field ``f`` at particle ``a`` over the listed ``neighbours`` (2D):
     M_a^{-1} sum_b V_b (f_b - f_a) grad_w_ab (Chen, Beraun & Carney 1999; reference implementation
     used by the tests, the schemes inline the same sums)."""
-    m00 = m01 = m10 = m11 = 0.0
+    moments = zero_matrix(2)
     g0 = g1 = 0.0
     for b in neighbours:
-        r0 = x[a, 0] - x[b, 0]
-        r1 = x[a, 1] - x[b, 1]
-        r = np.sqrt(r0 * r0 + r1 * r1)
-        f_over_r = dwdr(r, h) / max(r, 1e-12 * h)
-        gw0 = f_over_r * r0
-        gw1 = f_over_r * r1
+        r_ab = sub(load(x, a, 2), load(x, b, 2))
+        r = np.sqrt(r_ab[0] * r_ab[0] + r_ab[1] * r_ab[1])
+        grad_w = scale(dwdr(r, h) / max(r, 1e-12 * h), r_ab)
         vb = volume[b]
-        d00, d01, d10, d11 = cspm_moment_ab(vb, gw0, gw1, r0, r1)
-        m00 += d00
-        m01 += d01
-        m10 += d10
-        m11 += d11
+        moments = add(moments, cspm_moment_ab(vb, grad_w, r_ab))
         df = f[b] - f[a]
-        g0 += vb * df * gw0
-        g1 += vb * df * gw1
-    i00, i01, i10, i11 = invert_2x2(m00, m01, m10, m11)
+        g0 += vb * df * grad_w[0]
+        g1 += vb * df * grad_w[1]
+    i00, i01, i10, i11 = invert_moments(moments)
     return i00 * g0 + i01 * g1, i10 * g0 + i11 * g1
 
 

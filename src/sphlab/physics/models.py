@@ -2,7 +2,7 @@
 each with its source (SI units; a choice is a name, never an integer code).
 
 :class:`FluidModel` holds one of each. The compiled loops take them flattened into one tuple of
-scalars (:class:`sphlab.schemes.fluid.FluidParams`, made by ``FluidParams.of(model)``): Numba's
+scalars (:class:`sphlab.schemes.wcsph.FluidParams`, made by ``FluidParams.of(model)``): Numba's
 parallel loops accept a flat tuple of numbers, not a tuple of tuples.
 """
 

@@ -4,6 +4,7 @@ the symmetric form or with the CSPM pressure gradient."""
 from __future__ import annotations
 
 from .._jit import jit
+from ..vectors import divide, matvec, negate
 
 
 @jit(inline=True)
@@ -33,8 +34,7 @@ def momentum_ab(m_b, p_rho2_a, p_rho2_b, pi_ab, cspm, volume_b, p_a, p_b):
 
 
 @jit(inline=True)
-def cspm_pressure_acceleration(i00, i01, i10, i11, q0, q1, rho_a):
+def cspm_pressure_acceleration(moments_inv, q_a, rho_a):
     """The CSPM pressure part of paper eq. (4): -M_a^{-1} q_a / rho_a, with the inverse moment
-    matrix M_a^{-1} = [[i00, i01], [i10, i11]] (Chen, Beraun & Carney 1999) and
-    q_a = sum_b V_b (p_b - p_a) grad_w_ab."""
-    return -(i00 * q0 + i01 * q1) / rho_a, -(i10 * q0 + i11 * q1) / rho_a
+    matrix M_a^{-1} (row-major; Chen, Beraun & Carney 1999) and q_a = sum_b V_b (p_b - p_a) grad_w_ab."""
+    return divide(negate(matvec(moments_inv, q_a)), rho_a)

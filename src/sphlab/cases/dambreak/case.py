@@ -37,7 +37,7 @@ import numpy as np
 
 from ..base import Case, CaseDefinition, LiveCurve, LivePlot, schema_with
 from ...config import CaseError, Param
-from ...schemes.fluid import WeaklyCompressible
+from ...schemes.wcsph import WeaklyCompressible
 from ...particles import FLUID, Particles
 from ...reference import martin_moyce
 from ...reference.hydrostatic import tait_density, tait_hydrostatic_pressure

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..base import Case, CaseDefinition, LiveCurve, LivePlot, schema_with
 from ...config import Param
-from ...schemes.fluid import WeaklyCompressible
+from ...schemes.wcsph import WeaklyCompressible
 from ...particles import FLUID, Particles
 from ...reference.hydrostatic import linear_hydrostatic_pressure, tait_density, tait_hydrostatic_pressure
 from . import acceptance as validation

@@ -1,0 +1,169 @@
+"""Neighbours of the weakly compressible scheme: the walk over a block of cells, and the pair
+lists with their skin (Verlet 1967).
+
+Each fluid particle has a pair list: the particles within the support and a skin
+(:data:`~.params.NEIGHBOUR_SKIN`), built with the sort and kept, with the order, until some
+fluid particle has moved half the skin. A call (a resumed run's first one too) starts from the
+lists and order of the latest build, so the sums run over the same pairs in the same order
+however the steps are split. The wall, fluid-moment and Lennard-Jones loops walk the block of
+cells instead (:func:`neighbours_in_support`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..._jit import jit, prange
+from ...neighbours import REACH, block_row_of, block_rows
+from ...vectors import dot, load, sub
+from .sort import refresh_state, sort_into, sort_own_by
+
+
+@jit(inline=True)
+def neighbours_in_support(x, a, kind, cell, cell_start, nx, nxy, support2, only_kind, skip_kind, with_self, near,
+                          dim):
+    """The neighbours of particle ``a`` (positions in cell order) within the support, in the
+    order of the block walk, written to ``near`` (wide enough for every candidate of the block,
+    see :func:`near_buffer`); returns their count. Only particles of kind ``only_kind`` (-1:
+    any) and not of kind ``skip_kind`` (-1: none); the particle itself (and any particle at its
+    very position) only ``with_self``.
+
+    The candidates are filtered here with no branch that depends on the candidate, so that the
+    arithmetic that follows runs over the neighbours alone and vectorises
+    (:data:`sphlab._jit.VECTORISE`). The candidates are taken by an unsigned index (Numba then
+    emits no negative-index wraparound per load), and the kinds are read only where a kind is
+    asked for."""
+    count = 0
+    x_a = load(x, a, dim)
+    by_kind = only_kind >= 0 or skip_kind >= 0  # (a constant where the passes call this)
+    for row in range(block_rows(dim)):
+        lo, hi = block_row_of(cell_start, cell[a], row, nx, nxy, dim)
+        for b in range(np.uint64(lo), np.uint64(hi)):
+            r_ab = sub(x_a, load(x, b, dim))
+            r2 = dot(r_ab, r_ab)
+            keep = (r2 < support2) & ((r2 != 0.0) | with_self)
+            if by_kind:
+                keep = keep & ((only_kind < 0) | (kind[b] == only_kind)) & (kind[b] != skip_kind)
+            near[count] = b
+            count += 1 if keep else 0
+    return count
+
+
+@jit(inline=True)
+def near_buffer(near, most_in_cell, n, dim):
+    """One row per thread for :func:`neighbours_in_support` (row ``numba.get_thread_id()``),
+    each wide enough for every candidate of a block of cells (at most (2 REACH + 1)^dim times
+    the fullest cell, at most the ``n`` particles): ``near`` (the work array, reused call after
+    call: no allocation per particle) when it is, else a wider one for this call."""
+    need = min((2 * REACH + 1) ** dim * most_in_cell[0], n)
+    if need <= near.shape[1]:
+        return near
+    return np.empty((near.shape[0], need), np.uint64)
+
+
+@jit(inline=True)
+def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, pairs, k0, k1, write, dim):
+    """The pair list of particle ``a``: the particles within ``sqrt(r2_list)`` of it (not itself,
+    not of kind ``skip_kind``; -1: none), in the order of the block walk; returns their count and,
+    with ``write``, writes them to ``pairs[k0:k1]`` (never beyond ``k1``). Counting and writing
+    are the same code, so that the counts and the lists agree to the last pair."""
+    count = 0
+    x_a = load(x, a, dim)
+    self_b = np.uint64(a)
+    for row in range(block_rows(dim)):
+        lo, hi = block_row_of(cell_start, cell[a], row, nx, nxy, dim)
+        for b in range(np.uint64(lo), np.uint64(hi)):
+            r_ab = sub(x_a, load(x, b, dim))
+            keep = (dot(r_ab, r_ab) < r2_list) & (b != self_b)
+            if skip_kind >= 0:
+                keep = keep & (kind[b] != skip_kind)
+            if write and keep and k0 + count < k1:
+                pairs[k0 + count] = b
+            count += 1 if keep else 0
+    return count
+
+
+@jit(parallel=True)
+def count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim):
+    """The length of each fluid particle's pair list, in ``pair_start[1:]``."""
+    for i in prange(n_fluid):
+        pair_start[i + 1] = list_pairs(x, fluid_list[i], kind, cell, cell_start, nx, nxy, r2_list, skip_kind, pairs,
+                                       0, 0, False, dim)
+
+
+@jit(parallel=True)
+def fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim):
+    """Each fluid particle's pair list, at its place ``pairs[pair_start[i]:pair_start[i + 1]]``."""
+    for i in prange(n_fluid):
+        list_pairs(x, fluid_list[i], kind, cell, cell_start, nx, nxy, r2_list, skip_kind, pairs, pair_start[i],
+                   pair_start[i + 1], True, dim)
+
+
+@jit()
+def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim):
+    """The pair lists of the fluid particles of the sorted state (positions ``x``): every particle
+    within (1 + skin) support radii. Returns ``pairs``, or a longer array where it is too short
+    for them. (The one pair-list builder: count, running sum, fill.)"""
+    radius = prm.support_radius * (1.0 + prm.skin)
+    r2_list = radius * radius
+    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim)
+    pair_start[0] = 0
+    for i in range(n_fluid):
+        pair_start[i + 1] += pair_start[i]
+    need = pair_start[n_fluid]
+    if need > pairs.shape[0]:
+        pairs = np.empty(need + need // 8, pairs.dtype)
+    fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim)
+    return pairs
+
+
+@jit()
+def moved_past_skin(x, x_build, fluid_list, n_fluid, prm, dim):
+    """True once some fluid particle is more than half the skin away from where the pair lists
+    were built: a pair within the support may then be missing from them (with a zero skin: once
+    any fluid particle has moved)."""
+    limit = 0.5 * prm.skin * prm.support_radius
+    limit2 = limit * limit
+    for i in range(n_fluid):
+        a = fluid_list[i]
+        d = sub(load(x, a, dim), load(x_build, a, dim))
+        if dot(d, d) > limit2:
+            return True
+    return False
+
+
+@jit()
+def sort_as_built(own, dst, w, grid, prm, x_build, skip_kind, pairs, dim):
+    """The state at the start of a compiled call: the particles' own arrays ``own`` sorted into
+    ``dst`` in the cell order of the latest build of the pair lists, whose positions ``x_build``
+    (in the particles' order) the call is given, and the pair lists built again from them. The
+    lists and the order are then those that the run had at this step, however its steps were
+    split between calls or resumed (a sort by the current positions would give others, and other
+    last bits of the sums). Returns the list lengths, the window's strides and ``pairs``."""
+    n_fluid, n_wall, nx, nxy = sort_own_by(x_build, own, dst, w, grid, prm, dim, True)
+    for k in range(w.perm.shape[0]):
+        a = w.perm[k]
+        for d in range(dim):
+            w.x_build[k, d] = x_build[a, d]
+    pairs = build_pairs(w.x_build, dst.kind, dst.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
+                        w.pair_start, pairs, dim)
+    return n_fluid, n_wall, nx, nxy, pairs
+
+
+@jit()
+def ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs, n_fluid, n_wall, nx, nxy, dim):
+    """Before every evaluation of a call: where some fluid particle has moved past half the skin
+    since the pair lists were built (:func:`moved_past_skin`), the sort into ``s2`` and new lists
+    at the current positions; otherwise the state stays in its order and only gets its equation of
+    state (:func:`~.sort.refresh_state`). Returns (the sorted state, the other buffer, the list
+    lengths, the window's strides, ``pairs``, 1 if the lists were built again)."""
+    if moved_past_skin(s.x, w.x_build, w.fluid_list, n_fluid, prm, dim):
+        n_fluid, n_wall, nx, nxy = sort_into(s, s2, w, grid, prm, dim)
+        s, s2 = s2, s
+        w.x_build[:, :] = s.x
+        pairs = build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
+                            w.pair_start, pairs, dim)
+        return s, s2, n_fluid, n_wall, nx, nxy, pairs, 1
+    clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
+    refresh_state(s.rho, s.p, s.m, s.kind, w.p_rho2, w.volume, prm, clamp)
+    return s, s2, n_fluid, n_wall, nx, nxy, pairs, 0
