@@ -681,7 +681,8 @@ def test_sort_by_the_fluids_window_gives_the_all_pairs_rates():
     are those of the direct (all-pairs) search, to round-off: the sums run in another order
     (1e-10 of each field's scale; missing neighbours, or a wall pressure left at zero, are of
     order one)."""
-    from sphlab.schemes import wcsph as fluid
+    from sphlab._jit import call_with_literals
+    from sphlab.schemes.wcsph import pairs as pairs_module, sort
     results = {}
     for search in ("grid", "direct"):
         case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008, "neighbours.search": search})
@@ -692,8 +693,9 @@ def test_sort_by_the_fluids_window_gives_the_all_pairs_rates():
         moments = scheme.evaluate(particles, moments_only=True)
         results[search] = dict(acc=out["acc"], drho=out["drho"], p=particles.p.copy(), div_r=moments["div_r"])
         if search == "grid":  # the window is a small part of the grid
-            _, _, window_nx = fluid.sort_particles_into(scheme.own_arrays(particles), scheme.state, scheme.work,
-                                                        scheme.grid_shape, scheme.params)
+            _, _, window_nx, _ = call_with_literals(sort.sort_particles_into, (5,), scheme.own_arrays(particles),
+                                                    scheme.state, scheme.work, scheme.grid_shape, scheme.params, 2,
+                                                    True)
             assert window_nx < scheme.grid.nx / 3
     walls = case.particles.kind == VIRTUAL
     assert np.count_nonzero(results["direct"]["p"][walls]) > 20  # walls with water near have a pressure
@@ -788,7 +790,8 @@ def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else():
     pairs, by brute force), itself left out, and with ``skip_kind`` without that kind; no list
     holds an entry twice. (Counting and filling are separate passes: a list filled short would
     hold stale entries, one filled long would overwrite its neighbour's.)"""
-    from sphlab.schemes import wcsph as fluid
+    from sphlab._jit import call_with_literals
+    from sphlab.schemes.wcsph import pairs as pairs_module, sort
     case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008})
     scheme, particles = case.scheme, case.particles
     water = particles.kind == FLUID
@@ -796,12 +799,13 @@ def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else():
     scheme.prepare(particles)
     scheme.evaluate(particles, moments_only=True)  # (loads the compiled kernels and their threads)
     prm, w, s = scheme.params, scheme.work, scheme.state
-    n_fluid, _, nx = fluid.sort_particles_into(scheme.own_arrays(particles), s, w, scheme.grid_shape, prm)
+    n_fluid, _, nx, nxy = call_with_literals(sort.sort_particles_into, (5,), scheme.own_arrays(particles), s, w,
+                                             scheme.grid_shape, prm, 2, True)
     radius = prm.support_radius * (1.0 + prm.skin)
     d2 = ((s.x[:, None, :] - s.x[None, :, :]) ** 2).sum(axis=2)
     for skip_kind in (-1, VIRTUAL):
-        pairs = fluid.build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, prm, skip_kind, w.fluid_list, n_fluid,
-                                  w.pair_start, np.zeros(0, np.uint32))
+        pairs = call_with_literals(pairs_module.build_pairs, (12,), s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm,
+                                   skip_kind, w.fluid_list, n_fluid, w.pair_start, np.zeros(0, np.uint32), 2)
         assert w.pair_start[n_fluid] <= len(pairs)
         for i in range(n_fluid):
             a = w.fluid_list[i]

@@ -6,6 +6,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pytest
 from numba import literally
 
 from sphlab import _jit
@@ -94,7 +95,7 @@ def test_a_run_executes_the_cache_files_code_even_on_a_cold_cache(tmp_path):
     import os
     import subprocess
     import sys
-    script = ("import sys, sphlab; from sphlab import _jit; from sphlab.schemes import wcsph as fluid; "
+    script = ("import sys, sphlab; from sphlab import _jit; from sphlab.schemes.wcsph import stepper as fluid; "
               "sphlab.run(sphlab.load_case('dambreak', overrides={'geometry.dx': 0.0114, 'geometry.tank_length': 0.3, "
               "'time.t_end': 0.002, 'output.plots': False, 'output.vtk': False}), out=sys.argv[1]); "
               "print(sum(fluid.advance_fluid._cache_misses.values()), sum(fluid.evaluate_once._cache_misses.values()), "
@@ -197,20 +198,22 @@ def test_literal_calls_follow_their_arguments():
     assert np.array_equal(_jit.call_with_literals(f, (1,), c, 5), 5.0 * c)  # another array
 
 
-def test_neighbour_lists_are_wide_enough_for_a_full_block():
+@pytest.mark.parametrize("dim", [2, 3])
+def test_neighbour_lists_are_wide_enough_for_a_full_block(dim):
     """The per-thread neighbour lists of the pair loops hold every candidate of a block of
-    (2 REACH + 1)^2 cells: the work array when its width suffices, a wider one otherwise (the
+    (2 REACH + 1)^dim cells: the work array when its width suffices, a wider one otherwise (the
     loops write without bounds checks, so a list too short would overwrite memory silently)."""
-    from sphlab.schemes.wcsph import NEAR_WIDTH, near_buffer
+    from sphlab.schemes.wcsph import NEAR_WIDTH
+    from sphlab.schemes.wcsph.pairs import near_buffer
     from sphlab.neighbours import REACH
-    block = (2 * REACH + 1) ** 2
+    block = (2 * REACH + 1) ** dim
     near = np.zeros((2, NEAR_WIDTH), np.int64)
     few = NEAR_WIDTH // block
-    assert near_buffer.py_func(near, np.array([few]), 10**6) is near
-    wide = near_buffer.py_func(near, np.array([few + 1]), 10**6)
+    assert near_buffer.py_func(near, np.array([few]), 10**6, dim) is near
+    wide = near_buffer.py_func(near, np.array([few + 1]), 10**6, dim)
     assert wide.shape == (2, block * (few + 1))
     # never wider than the particles there are (the direct search: one cell holds them all)
-    assert near_buffer.py_func(near, np.array([5000]), 300).shape == (2, 300)
+    assert near_buffer.py_func(near, np.array([5000]), 300, dim).shape == (2, 300)
 
 
 def test_a_second_process_loads_the_heat_weights_instead_of_adding_an_entry(tmp_path):

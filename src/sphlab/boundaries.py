@@ -35,6 +35,20 @@ def wall_layers(x_min: float, x_max: float, y_min: float, y_top: float | None, d
     return np.array(pts)
 
 
+def basin_wall_layers(side: float, z_top: float, dx: float, layers: int) -> np.ndarray:
+    """Lattice wall particles of an open square basin [0, side]^2 x [0, z_top] (3D): ``layers``
+    layers below the floor and beside the four side walls, spacing dx, the first layer dx/2
+    outside the basin, aligned with a fluid lattice at (i + 1/2) dx (:func:`wall_layers` in 3D)."""
+    n = int(round(side / dx))
+    nz = int(round(z_top / dx))
+    i = np.arange(-layers, n + layers)
+    k = np.arange(-layers, nz)
+    ii, jj, kk = np.meshgrid(i, i, k, indexing="ij")
+    inside = (ii >= 0) & (ii < n) & (jj >= 0) & (jj < n) & (kk >= 0)
+    cells = np.column_stack([ii[~inside], jj[~inside], kk[~inside]])
+    return (cells + 0.5) * dx
+
+
 def wall_line(p0, p1, spacing: float) -> np.ndarray:
     """Boundary particles on the segment p0-p1 (both ends included), about ``spacing`` apart."""
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)

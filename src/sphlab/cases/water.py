@@ -10,6 +10,7 @@ import numpy as np
 from ..boundaries import WALL_MODELS, wall_layers, wall_line
 from ..config import CaseError, Param
 from ..integrators import INTEGRATORS
+from ..physics.free_surface import THRESHOLD as FREE_SURFACE_THRESHOLD
 from ..schemes.wcsph import DENSITY_DIFFUSION
 from ..kernels import get_kernel
 from ..particles import VIRTUAL, WALL
@@ -113,9 +114,11 @@ def lennard_jones_radius(params: dict[str, Any], dx: float) -> float:
 
 
 def fluid_model(params: dict[str, Any], *, dx: float, height: float, gravity: float,
-                h_over_dx: float = 1.2) -> tuple[FluidModel, Any]:
+                h_over_dx: float = 1.2, dim: int = 2) -> tuple[FluidModel, Any]:
     """The models (:class:`~sphlab.physics.models.FluidModel`) and the kernel of a fluid case of
-    particle spacing dx and water height H, from its parameters."""
+    particle spacing dx and water height H, from its parameters, in ``dim`` dimensions (gravity
+    along the last axis; the free-surface threshold, given for 2D, scaled to 3D as Lee et al.
+    (2008) set it: 1.5 of the bulk's 2 in 2D, 2.4 of 3 in 3D)."""
     kernel = get_kernel(params["physics.kernel"])
     h = support_dx(params, kernel, h_over_dx) * dx / kernel.support
     c0, b = eos_constants(params, height)
@@ -123,14 +126,15 @@ def fluid_model(params: dict[str, Any], *, dx: float, height: float, gravity: fl
     model = FluidModel(
         smoothing=Smoothing(h, kernel.radius(h)),
         eos=TaitEOS(rho0, b, params["physics.gamma"], c0, params["physics.negative_pressure"]),
-        gravity=(0.0, -gravity),
+        gravity=(0.0,) * (dim - 1) + (-gravity,),
         artificial_viscosity=ArtificialViscosity(params["physics.artificial_viscosity.alpha"],
                                                  params["physics.artificial_viscosity.beta"]),
         laminar_viscosity=LaminarViscosity(params["physics.nu"] * rho0),
         density_diffusion=DensityDiffusion(params["physics.density_diffusion"],
                                            params["physics.density_diffusion_delta"]),
         cspm=CSPM(params["physics.cspm"], params["physics.cspm"], params["physics.cspm_threshold"]),
-        free_surface=FreeSurface(params["free_surface.zero_pressure"], params["free_surface.threshold"]),
+        free_surface=FreeSurface(params["free_surface.zero_pressure"], params["free_surface.threshold"]
+                                 * (FREE_SURFACE_THRESHOLD[dim] / FREE_SURFACE_THRESHOLD[2])),
         walls=Walls(params["boundary.wall_model"], lennard_jones_strength(params, height),
                     lennard_jones_radius(params, dx), params["boundary.restitution"]),
         time_stepping=TimeStepping(params["time.integrator"], params["time.cfl"]),

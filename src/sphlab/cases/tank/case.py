@@ -3,7 +3,9 @@
 A 1 m x 1 m tank of water at rest under gravity, on a square lattice of fluid particles, with
 dummy wall particles below and beside it (and above it, with ``boundary.frame = "closed"``, the
 paper's 636-particle frame). Particles must stay put and the pressure must follow the exact
-hydrostatic pressure of the fluid as modelled.
+hydrostatic pressure of the fluid as modelled. With ``geometry.dim = 3``, the same in a square
+basin of ``geometry.width`` on each side (dummy walls below and on the four sides, open top);
+the height is then the last axis, z.
 
 * ``physics.pressure_form = "standard"``: real pressure, gravity in the momentum equation and the
   Tait EOS. The tank starts in hydrostatic equilibrium: the density of each particle is the
@@ -21,7 +23,9 @@ import numpy as np
 from ..base import Case, CaseDefinition, LiveCurve, LivePlot, schema_with
 from ...config import Param
 from ...schemes.wcsph import WeaklyCompressible
-from ...particles import FLUID, Particles
+from ...boundaries import basin_wall_layers
+from ...config import CaseError
+from ...particles import FLUID, VIRTUAL, Particles
 from ...reference.hydrostatic import linear_hydrostatic_pressure, tait_density, tait_hydrostatic_pressure
 from . import acceptance as validation
 from . import live
@@ -50,6 +54,8 @@ class TankCase(CaseDefinition):
             "geometry.width": Param(1.0, "Tank width (and water width).", low=0.0, low_open=True, unit="m"),
             "geometry.depth": Param(1.0, "Water depth H.", low=0.0, low_open=True, unit="m"),
             "geometry.np": Param(50, "Fluid particles along the depth (dx = depth / np).", low=4, high=2000),
+            "geometry.dim": Param(2, "Dimensions: 2 (a tank of geometry.width), or 3 (a square basin of "
+                                  "geometry.width on each side, open, with dummy walls).", choices=(2, 3)),
             "boundary.frame": Param("open", 'Wall particles: "open" top (default) or "closed" frame (the paper\'s 636).',
                                     choices=("open", "closed")),
             "physics.pressure_form": Param("standard", "Pressure form: standard Tait, or the paper's modified pressure.",
@@ -60,19 +66,29 @@ class TankCase(CaseDefinition):
 
     def build(self, params: dict[str, Any]) -> Case:
         width, depth, n = params["geometry.width"], params["geometry.depth"], params["geometry.np"]
+        dim = params["geometry.dim"]
         dx = depth / n
         nx = int(round(width / dx))
         g = params["physics.gravity"]
         modified = params["physics.pressure_form"] == "modified"
-        model, kernel = fluid_model(params, dx=dx, height=depth, gravity=0.0 if modified else g)
+        model, kernel = fluid_model(params, dx=dx, height=depth, gravity=0.0 if modified else g, dim=dim)
         eos, h = model.eos, model.smoothing.h
         rho0 = eos.rho0
         c = (np.arange(nx) + 0.5) * dx
         r = (np.arange(n) + 0.5) * dx
-        xx, yy = np.meshgrid(c, r)
-        x_fluid = np.column_stack([xx.ravel(), yy.ravel()])
-        x_wall, wall_kind, planes = box_walls(params, length=nx * dx, wall_height=depth, dx=dx,
-                                              top=params["boundary.frame"] == "closed")
+        if dim == 2:
+            xx, yy = np.meshgrid(c, r)
+            x_fluid = np.column_stack([xx.ravel(), yy.ravel()])
+            x_wall, wall_kind, planes = box_walls(params, length=nx * dx, wall_height=depth, dx=dx,
+                                                  top=params["boundary.frame"] == "closed")
+        else:
+            if params["boundary.type"] != "particles" or params["boundary.frame"] != "open":
+                raise CaseError("geometry.dim = 3 takes boundary.type = \"particles\" and boundary.frame = "
+                                "\"open\" (collision planes, Lennard-Jones walls and the closed frame are 2D)")
+            xx, yy, zz = np.meshgrid(c, c, r, indexing="ij")
+            x_fluid = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+            x_wall = basin_wall_layers(nx * dx, depth, dx, params["boundary.layers"])
+            wall_kind, planes = VIRTUAL, np.zeros((0, 6))
 
         def state(y):
             """Initial pressure and density at height y: the hydrostatic equilibrium through the EOS
@@ -82,15 +98,16 @@ class TankCase(CaseDefinition):
             p = tait_hydrostatic_pressure(np.clip(depth - y, 0.0, None), rho0=rho0, g=g, B=eos.b, gamma=eos.gamma)
             return p, tait_density(p, rho0=rho0, B=eos.b, gamma=eos.gamma)
 
-        p_f, rho_f = state(x_fluid[:, 1])
-        particles = Particles.create(x_fluid, FLUID, rho=rho_f, p=p_f, m=rho_f * dx * dx, T=20.0)
+        volume = dx ** dim
+        p_f, rho_f = state(x_fluid[:, -1])
+        particles = Particles.create(x_fluid, FLUID, rho=rho_f, p=p_f, m=rho_f * volume, T=20.0)
         if x_wall is not None:
-            p_w, rho_w = state(x_wall[:, 1])
+            p_w, rho_w = state(x_wall[:, -1])
             particles = particles.concat(Particles.create(x_wall, wall_kind, rho=rho_w, p=p_w,
-                                                          m=rho_w * dx * dx, T=20.0))
+                                                          m=rho_w * volume, T=20.0))
         margin = 4 * dx * max(params["boundary.layers"], 1)
-        lower = np.array([-margin, -margin])
-        upper = np.array([nx * dx + margin, depth + margin + (0.5 * depth)])
+        lower = np.full(dim, -margin)
+        upper = np.array([nx * dx + margin] * (dim - 1) + [depth + margin + (0.5 * depth)])
         scheme = WeaklyCompressible(
             kernel=kernel, model=model, domain=(lower, upper), search=params["neighbours.search"],
             planes=planes, v_expected=0.0,
@@ -116,7 +133,7 @@ class TankCase(CaseDefinition):
     def on_start(self, sim) -> None:
         p = sim.particles
         fluid = p.kind == FLUID
-        y = p.x[fluid, 1]
+        y = p.x[fluid, -1]  # the height: the last axis
         # per-run values, kept by the run (never on this module's CASE, which every run shares)
         sim.case_state.update(x_initial=p.x[fluid].copy(), bottom=np.isclose(y, y.min()), top=np.isclose(y, y.max()))
 
@@ -127,7 +144,7 @@ class TankCase(CaseDefinition):
         fluid = p.kind == FLUID
         x = p.x[fluid]
         pressure = sim.scheme.physical_pressure(p)[fluid]
-        p_h = self.exact_pressure(sim, x[:, 1])
+        p_h = self.exact_pressure(sim, x[:, -1])
         scale = sim.scheme.params.rho0 * params["physics.gravity"] * params["geometry.depth"]
         bottom = sim.case_state["bottom"]
         speed2 = np.sum(p.v[fluid] ** 2, axis=1)
@@ -159,7 +176,7 @@ class TankCase(CaseDefinition):
             "max_displacement": float(np.max(np.linalg.norm(x - x_initial, axis=1))),
             "max_displacement_dx": float(np.max(np.linalg.norm(x - x_initial, axis=1)) / dx),
             "max_speed": float(np.sqrt(np.max(np.sum(p.v[fluid] ** 2, axis=1)))),
-            "free_surface_drop": float(np.mean(x_initial[top, 1] - x[top, 1])),
+            "free_surface_drop": float(np.mean(x_initial[top, -1] - x[top, -1])),
             "metric_window_s": METRIC_WINDOW,
         }
 

@@ -35,7 +35,7 @@ def figures(run_dir: Path) -> list[Path]:
     rho0, g = params["physics.rho0"], params["physics.gravity"]
     form = params["physics.pressure_form"]
     dx = spacing(summary, fields["x"][fluid])
-    y = fields["x"][:, 1]
+    y = fields["x"][:, -1]  # the height: the last axis
     exact = {"p_exact": linear_hydrostatic_pressure(np.clip(depth - y, 0, None), rho0=rho0, g=g)}
     vmin, vmax = colour_limits(np.concatenate([fields[pressure_key][fluid], exact["p_exact"][fluid]]), 0, 100)
 

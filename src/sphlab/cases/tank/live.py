@@ -28,5 +28,5 @@ def live_curves(sim) -> list[LiveCurve]:
     fluid = np.flatnonzero(p.kind == FLUID)
     fluid = fluid[:: max(1, -(-fluid.size // MAX_POINTS))]  # every k-th: MAX_POINTS at most
     pressure = sim.scheme.physical_pressure(p)[fluid]
-    depth = sim.case.params["geometry.depth"] - p.x[fluid, 1]
+    depth = sim.case.params["geometry.depth"] - p.x[fluid, -1]
     return [LiveCurve(pressure, depth)]
