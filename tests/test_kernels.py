@@ -228,3 +228,18 @@ def test_sph_interpolation_is_second_order(name):
     errors = np.array(errors)
     order = np.log2(errors[:-1] / errors[1:])
     assert np.all(order >= 1.8), (name, errors, order)
+
+
+@pytest.mark.parametrize("name", list(KERNELS))
+def test_every_kernel_integrates_to_one_in_3d(name):
+    """int W(r, h) 4 pi r^2 dr = 1 with the 3D normalisation (trapezoid rule on 200,001 points
+    over the support: error below 1e-8), and dW/dr is the derivative of W (central differences,
+    1e-6 of its largest value)."""
+    kernel = KERNELS[name]
+    h = 0.7
+    r = np.linspace(0.0, kernel.radius(h), 200_001)
+    w = np.array([kernel.w.py_func(q, h, 3) for q in r])
+    assert np.trapezoid(4.0 * np.pi * r * r * w, r) == pytest.approx(1.0, abs=1e-8)
+    dw = np.array([kernel.dwdr.py_func(q, h, 3) for q in r[1:-1:1000]])
+    numeric = np.gradient(w, r)[1:-1:1000]
+    np.testing.assert_allclose(dw, numeric, rtol=0, atol=1e-6 * np.abs(dw).max())
