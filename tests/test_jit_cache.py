@@ -20,7 +20,7 @@ def _copy_package(tmp_path: Path) -> Path:
 
 def test_every_module_with_compiled_code_is_hashed():
     names = {p.relative_to(Path(_jit.__file__).parent).as_posix() for p in _jit.compiled_sources()}
-    for required in ("schemes/fluid.py", "kernels.py", "neighbours.py", "schemes/heat.py", "integrators.py",
+    for required in ("schemes/wcsph/passes.py", "vectors.py", "kernels.py", "neighbours.py", "schemes/heat.py", "integrators.py",
                      "particles.py", "boundaries.py", "physics/momentum.py", "physics/eos.py"):
         assert required in names
 

@@ -2,7 +2,7 @@
 
 Compiled kernels are cached on disk so that a second run starts at once. Numba's own cache key
 only looks at the file that defines a function, not at the files it calls, so an edit to
-``kernels.py`` would leave a stale compiled ``schemes/fluid.py`` behind. To make that impossible the
+``kernels.py`` would leave a stale compiled ``schemes/wcsph/passes.py`` behind. To make that impossible the
 cache lives in a folder named after a hash of every source file that holds compiled code or the
 constants it reads (the files that import this module, and ``particles.py``): any edit to one of
 them moves the cache to a fresh folder, and nothing stale can ever be loaded. Edits to plotting,
