@@ -682,7 +682,7 @@ def test_sort_by_the_fluids_window_gives_the_all_pairs_rates():
     (1e-10 of each field's scale; missing neighbours, or a wall pressure left at zero, are of
     order one)."""
     from sphlab._jit import call_with_literals
-    from sphlab.schemes.wcsph import pairs as pairs_module, sort
+    from sphlab.schemes.wcsph import sort
     results = {}
     for search in ("grid", "direct"):
         case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008, "neighbours.search": search})

@@ -89,12 +89,12 @@ class TimeStepping(NamedTuple):
 
 
 class FluidModel(NamedTuple):
-    """Every model of one weakly compressible run; ``gravity`` (gx, gy) in m/s^2 (zero in the
+    """Every model of one weakly compressible run; ``gravity`` (gx, gy) in 2D, (gx, gy, gz) in 3D, in m/s^2 (zero in the
     modified-pressure form, where it is in the pressure, paper eq. 15)."""
 
     smoothing: Smoothing
     eos: TaitEOS
-    gravity: tuple[float, float]
+    gravity: tuple[float, ...]
     artificial_viscosity: ArtificialViscosity
     laminar_viscosity: LaminarViscosity
     density_diffusion: DensityDiffusion
