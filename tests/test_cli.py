@@ -62,6 +62,7 @@ BAD_SETS = [
                  id="unknown-choice"),
     pytest.param("dambreak", ["neighbours.search=octree"], ["neighbours.search", '"grid"', '"direct"'],
                  id="unknown-search"),
+    pytest.param("tank", ["geometry.dim=0"], ["geometry.dim", "0", "one of 2, 3"], id="unknown-integer-choice"),
     pytest.param("plate", ["output.plots=maybe"], ["output.plots", "true or false"], id="not-bool"),
     pytest.param("plate", ["geometry.np"], ["geometry.np", "KEY=VALUE"], id="set-without-equals"),
     pytest.param("plate", ["=3"], ["KEY=VALUE"], id="set-without-key"),

@@ -19,8 +19,9 @@ from sphlab.kernels import KERNELS
 from sphlab.particles import FLUID, VIRTUAL
 
 
-def brute_force_rates(p, prm, kernel, dim):
-    """The rates by NumPy over all pairs within the support (the scheme's equations)."""
+def brute_force_rates(p, prm, kernel, dim, nu):
+    """The rates by NumPy over all pairs within the support (the scheme's equations), with the
+    laminar viscosity's dynamic viscosity mu = rho0 nu from the case's kinematic ``nu`` (m^2/s)."""
     x, v, m, kind = p.x, p.v, p.m, p.kind
     h = prm.h
     g = np.array([prm.gx, prm.gy, prm.gz][:dim])
@@ -55,7 +56,7 @@ def brute_force_rates(p, prm, kernel, dim):
              * (m / rho)[None, :]).sum(1)
     s_ab = m[None, :] * (pr[:, None] + pr[None, :] + pi_ab)
     acc = -(s_ab[..., None] * grad_w).sum(1)
-    k_visc = m[None, :] * 2.0 * prm.mu * r_dot_gw * inv_eta / (rho[:, None] * rho[None, :])
+    k_visc = m[None, :] * 2.0 * prm.rho0 * nu * r_dot_gw * inv_eta / (rho[:, None] * rho[None, :])
     acc += (k_visc[..., None] * v_ab).sum(1)
     acc += g
     de = (0.5 * m[None, :] * (pr[:, None] + pr[None, :] + pi_ab) * v_dot_gw).sum(1)
@@ -75,7 +76,7 @@ def test_compiled_rates_match_a_numpy_sum_over_all_pairs(dim, kernel_name):
     p.x[fluid] += rng.uniform(-0.2, 0.2, (int(fluid.sum()), dim)) * dx
     p.v[fluid] = rng.normal(0.0, 0.5, (int(fluid.sum()), dim))
     p.rho[fluid] *= 1.0 + rng.uniform(-0.01, 0.01, int(fluid.sum()))
-    expected = brute_force_rates(p, scheme.params, scheme.kernel, dim)
+    expected = brute_force_rates(p, scheme.params, scheme.kernel, dim, nu=1e-2)
     scheme.prepare(p)
     assert scheme.terms & 2 and scheme.terms & 4  # viscosity and density diffusion are compiled in
     out = scheme.evaluate(p)

@@ -29,7 +29,7 @@ _MISSING = object()
 class Param:
     """One case parameter.
 
-    ``kind`` is "float", "int", "bool", "str" or "float_or_auto"; ``choices`` limits a string;
+    ``kind`` is "float", "int", "bool", "str" or "float_or_auto"; ``choices`` limits a string or an integer;
     ``low``/``high`` bound a number (``low_open``: strictly above ``low``).
     """
 
@@ -52,7 +52,7 @@ class Param:
     def accepted(self) -> str:
         """Human description of the accepted values."""
         if self.choices:
-            return "one of " + ", ".join(f'"{c}"' for c in self.choices)
+            return "one of " + ", ".join(f'"{c}"' if isinstance(c, str) else str(c) for c in self.choices)
         if self.kind == "bool":
             return "true or false"
         if self.kind in ("float", "int", "float_or_auto"):
@@ -93,6 +93,8 @@ class Param:
             if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
                 raise bad
             if self.high is not None and value > self.high:
+                raise bad
+            if self.choices and value not in self.choices:
                 raise bad
             return value
         if not isinstance(value, str):

@@ -11,7 +11,9 @@ loop is compiled. The operations keep the order of the hand-written components
 component by component.
 
 Each function is plain Python as well (for ``NUMBA_DISABLE_JIT=1`` and for the tests); the
-compiled loops use the overloads, inlined in Numba's own IR.
+compiled loops use the overloads, compiled into the loop that calls them (never cached on their
+own, so LLVM inlines them: no need to inline them in Numba's IR first, which only slows the
+compile).
 """
 
 from __future__ import annotations
@@ -113,14 +115,14 @@ def _length_of(u, lengths=DIMENSIONS) -> int:
 
 
 
-@overload(load, inline="always")
+@overload(load, inline="never")
 def _load(arr, a, dim):
     if _dim_of(dim) == 2:
         return lambda arr, a, dim: (arr[a, 0], arr[a, 1])
     return lambda arr, a, dim: (arr[a, 0], arr[a, 1], arr[a, 2])
 
 
-@overload(load_matrix, inline="always")
+@overload(load_matrix, inline="never")
 def _load_matrix(arr, a, dim):
     if _dim_of(dim) == 2:
         return lambda arr, a, dim: (arr[a, 0], arr[a, 1], arr[a, 2], arr[a, 3])
@@ -128,7 +130,7 @@ def _load_matrix(arr, a, dim):
                                 arr[a, 7], arr[a, 8])
 
 
-@overload(store, inline="always")
+@overload(store, inline="never")
 def _store(arr, a, u):
     if _length_of(u) == 2:
         def store2(arr, a, u):
@@ -143,28 +145,28 @@ def _store(arr, a, u):
     return store3
 
 
-@overload(zeros, inline="always")
+@overload(zeros, inline="never")
 def _zeros(dim):
     if _dim_of(dim) == 2:
         return lambda dim: (0.0, 0.0)
     return lambda dim: (0.0, 0.0, 0.0)
 
 
-@overload(first, inline="always")
+@overload(first, inline="never")
 def _first(dim, c0, c1, c2):
     if _dim_of(dim) == 2:
         return lambda dim, c0, c1, c2: (c0, c1)
     return lambda dim, c0, c1, c2: (c0, c1, c2)
 
 
-@overload(zero_matrix, inline="always")
+@overload(zero_matrix, inline="never")
 def _zero_matrix(dim):
     if _dim_of(dim) == 2:
         return lambda dim: (0.0, 0.0, 0.0, 0.0)
     return lambda dim: (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@overload(add, inline="always")
+@overload(add, inline="never")
 def _add(u, w):
     n = _length_of(u, (2, 3, 4, 9))  # vectors, and the 2 x 2 and 3 x 3 matrices
     if n == 2:
@@ -177,28 +179,28 @@ def _add(u, w):
                          u[6] + w[6], u[7] + w[7], u[8] + w[8])
 
 
-@overload(sub, inline="always")
+@overload(sub, inline="never")
 def _sub(u, w):
     if _length_of(u) == 2:
         return lambda u, w: (u[0] - w[0], u[1] - w[1])
     return lambda u, w: (u[0] - w[0], u[1] - w[1], u[2] - w[2])
 
 
-@overload(scale, inline="always")
+@overload(scale, inline="never")
 def _scale(s, u):
     if _length_of(u) == 2:
         return lambda s, u: (s * u[0], s * u[1])
     return lambda s, u: (s * u[0], s * u[1], s * u[2])
 
 
-@overload(dot, inline="always")
+@overload(dot, inline="never")
 def _dot(u, w):
     if _length_of(u) == 2:
         return lambda u, w: u[0] * w[0] + u[1] * w[1]
     return lambda u, w: u[0] * w[0] + u[1] * w[1] + u[2] * w[2]
 
 
-@overload(negate, inline="always")
+@overload(negate, inline="never")
 def _negate(u):
     if _length_of(u, (2, 3, 4, 9)) == 2:
         return lambda u: (-u[0], -u[1])
@@ -209,14 +211,14 @@ def _negate(u):
     return lambda u: (-u[0], -u[1], -u[2], -u[3], -u[4], -u[5], -u[6], -u[7], -u[8])
 
 
-@overload(divide, inline="always")
+@overload(divide, inline="never")
 def _divide(u, s):
     if _length_of(u) == 2:
         return lambda u, s: (u[0] / s, u[1] / s)
     return lambda u, s: (u[0] / s, u[1] / s, u[2] / s)
 
 
-@overload(outer, inline="always")
+@overload(outer, inline="never")
 def _outer(u, w):
     if _length_of(u) == 2:
         return lambda u, w: (u[0] * w[0], u[0] * w[1], u[1] * w[0], u[1] * w[1])
@@ -224,7 +226,7 @@ def _outer(u, w):
                          u[2] * w[0], u[2] * w[1], u[2] * w[2])
 
 
-@overload(matvec, inline="always")
+@overload(matvec, inline="never")
 def _matvec(m, u):
     if _length_of(u) == 2:
         return lambda m, u: (m[0] * u[0] + m[1] * u[1], m[2] * u[0] + m[3] * u[1])

@@ -60,7 +60,7 @@ class Controls:
             del common["title"], common["description"]
             return Checkbox(label=title, active=bool(value), **common)
         if param.choices:
-            return Select(options=list(param.choices), value=str(value), **common)
+            return Select(options=[str(c) for c in param.choices], value=str(value), **common)
         return TextInput(value=show_value(value), **common)
 
     def set_values(self, values: dict[str, Any]) -> None:

@@ -98,13 +98,18 @@ class TankCase(CaseDefinition):
             p = tait_hydrostatic_pressure(np.clip(depth - y, 0.0, None), rho0=rho0, g=g, B=eos.b, gamma=eos.gamma)
             return p, tait_density(p, rho0=rho0, B=eos.b, gamma=eos.gamma)
 
-        volume = dx ** dim
+        def mass(rho):
+            """rho dx^dim, multiplied left to right (rho dx dx in 2D): a mass's last bit depends on the order."""
+            m = rho
+            for _ in range(dim):
+                m = m * dx
+            return m
+
         p_f, rho_f = state(x_fluid[:, -1])
-        particles = Particles.create(x_fluid, FLUID, rho=rho_f, p=p_f, m=rho_f * volume, T=20.0)
+        particles = Particles.create(x_fluid, FLUID, rho=rho_f, p=p_f, m=mass(rho_f), T=20.0)
         if x_wall is not None:
             p_w, rho_w = state(x_wall[:, -1])
-            particles = particles.concat(Particles.create(x_wall, wall_kind, rho=rho_w, p=p_w,
-                                                          m=rho_w * volume, T=20.0))
+            particles = particles.concat(Particles.create(x_wall, wall_kind, rho=rho_w, p=p_w, m=mass(rho_w), T=20.0))
         margin = 4 * dx * max(params["boundary.layers"], 1)
         lower = np.full(dim, -margin)
         upper = np.array([nx * dx + margin] * (dim - 1) + [depth + margin + (0.5 * depth)])

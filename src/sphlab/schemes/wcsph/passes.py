@@ -216,13 +216,27 @@ def rate_sums(pairs, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, t
     return drho_a, de_a, acc_a, q_a
 
 
+RATES_CHUNK = 64
+"""Fluid particles per call of :func:`fluid_rates_of` in :func:`rates_pass`: the call's cost
+(its arrays passed one by one) is then shared by many particles."""
+
+
 @jit(vectorise=True)
+def fluid_rates_of(first, last, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, prm, shepard,
+                   cspm_inv, p_rho2, volume, drho, acc, de, fluid_list, near, pair_start, pairs, dim):
+    """The rates of fluid particles ``fluid_list[first:last]`` (see :func:`rates_pass`), each
+    written to its own rows of ``drho``, ``acc`` and ``de``. (A function of its own, called for
+    a chunk of particles: the parallel loop then holds no vector, which Numba's parfor pass
+    cannot follow through the branches.)"""
+    for i in range(first, last):
+        fluid_particle_rates(i, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, prm, shepard,
+                             cspm_inv, p_rho2, volume, drho, acc, de, fluid_list, near, pair_start, pairs, dim)
+
+
+@jit(inline=True)
 def fluid_particle_rates(i, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, prm, shepard, cspm_inv,
                          p_rho2, volume, drho, acc, de, fluid_list, near, pair_start, pairs, dim):
-    """The rates of fluid particle ``fluid_list[i]`` (see :func:`rates_pass`), written to its own
-    rows of ``drho``, ``acc`` and ``de``. (A function of its own, called once per particle: the
-    parallel loop then holds no vector, which Numba's parfor pass cannot follow through the
-    branches.)"""
+    """The rates of fluid particle ``fluid_list[i]`` (see :func:`rates_pass`)."""
     support2 = prm.support_radius * prm.support_radius
     hydro_factor = prm.rho0 / (prm.c0 * prm.c0) if prm.delta_form == 2 else 0.0
     a = fluid_list[i]
@@ -264,10 +278,11 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, 
     literally(kernel)
     literally(terms)
     literally(dim)
-    for i in prange(n_fluid):
-        fluid_particle_rates(i, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, prm, shepard,
-                             cspm_inv, p_rho2, volume, drho, acc, de, fluid_list, near[numba.get_thread_id()],
-                             pair_start, pairs, dim)
+    for chunk in prange((n_fluid + RATES_CHUNK - 1) // RATES_CHUNK):
+        first = chunk * RATES_CHUNK
+        fluid_rates_of(first, min(first + RATES_CHUNK, n_fluid), x, v, rho, p, m, kind, cell, cell_start, nx, nxy,
+                       kernel, terms, prm, shepard, cspm_inv, p_rho2, volume, drho, acc, de, fluid_list,
+                       near[numba.get_thread_id()], pair_start, pairs, dim)
 
 
 @jit()
