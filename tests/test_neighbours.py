@@ -19,12 +19,14 @@ from sphlab.neighbours import _CELL_MARGIN, SEARCH_METHODS, CellGrid, neighbour_
 METHODS = ("direct", "grid")
 
 
-def brute_force(x: np.ndarray, radius: float):
-    """CSR (start, index) of all pairs with |x_a - x_b| <= radius, a != b, by all-pairs numpy."""
-    x = np.asarray(x, dtype=np.float64).reshape(-1, 2)
-    d0 = x[:, None, 0] - x[None, :, 0]
-    d1 = x[:, None, 1] - x[None, :, 1]
-    close = d0 * d0 + d1 * d1 <= radius * radius
+def brute_force(x: np.ndarray, radius: float, dim: int = 2):
+    """CSR (start, index) of all pairs with |x_a - x_b| <= radius, a != b, by all-pairs numpy
+    (the squared distance summed in component order, as the search sums it)."""
+    x = np.asarray(x, dtype=np.float64).reshape(-1, dim)
+    r2 = np.zeros((len(x), len(x)))
+    for d in range(dim):
+        r2 = r2 + (x[:, None, d] - x[None, :, d]) ** 2
+    close = r2 <= radius * radius
     np.fill_diagonal(close, False)
     rows, cols = np.nonzero(close)  # row-major: rows ascending, columns ascending in each row
     start = np.zeros(len(x) + 1, dtype=np.int64)
@@ -32,10 +34,10 @@ def brute_force(x: np.ndarray, radius: float):
     return start, cols.astype(np.int64)
 
 
-def assert_matches_brute_force(x, radius):
-    want_start, want_index = brute_force(x, radius)
+def assert_matches_brute_force(x, radius, dim=2):
+    want_start, want_index = brute_force(x, radius, dim)
     for method in METHODS:
-        start, index = neighbour_lists(np.asarray(x, dtype=np.float64).reshape(-1, 2), radius, method)
+        start, index = neighbour_lists(np.asarray(x, dtype=np.float64).reshape(-1, dim), radius, method)
         assert start.dtype == np.int64 and index.dtype == np.int64
         np.testing.assert_array_equal(start, want_start, err_msg=method)
         np.testing.assert_array_equal(index, want_index, err_msg=method)
@@ -50,6 +52,16 @@ def test_uniform_random(seed):
     x = rng.uniform(-3.0, 7.0, size=(400, 2))
     start, _ = assert_matches_brute_force(x, 0.6)
     assert start[-1] > 400  # a meaningful test: ~ pi 0.6^2 400 / 100 = 4.5 neighbours each
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_uniform_random_3d(seed):
+    """The same search in 3D: cubic cells, the block of 5 x 5 x 5 walked row by row."""
+    rng = np.random.default_rng(50 + seed)
+    x = rng.uniform(-1.0, 3.0, size=(600, 3))
+    x[:40] = rng.normal(scale=0.02, size=(40, 3))  # a dense cluster too: many in one cell
+    start, _ = assert_matches_brute_force(x, 0.5, dim=3)
+    assert start[-1] > 2000  # ~ 4/3 pi 0.5^3 600 / 64 = 4.9 neighbours each, and the cluster
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -1,14 +1,13 @@
 """Neighbour search: the paper's "direct" all-pairs search and a cell-linked list ("grid").
 
-Both are one data structure: particles binned into square cells, with the cell numbering
-row-major and ``REACH`` layers of empty ghost cells around the grid, so that the block of
-(2 REACH + 1)^2 cells around any particle's cell exists and needs no bounds checks. The grid search
-uses cells at least 1/REACH of the support radius wide (REACH = 2: a 5 x 5 block of half-support
-cells, 40 candidates per particle on a square lattice at a 2.6 dx support instead of 59 in a
-3 x 3 block of support-wide cells, and twice as fast to scan); the direct search is the same
-structure with a single cell that holds every particle, so the same gather loops serve both. The
-bins are rebuilt by a counting sort (O(N)). Each row of the block is one contiguous range of
-``order`` because cells are numbered row-major.
+Both are one data structure, in 2 or 3 dimensions: particles binned into square (cubic) cells,
+numbered x fastest, then y, then z, with ``REACH`` layers of empty ghost cells around the grid, so
+that the block of (2 REACH + 1)^dim cells around any particle's cell exists and needs no bounds
+checks. The grid search uses cells at least 1/REACH of the support radius wide (REACH = 2: a
+block of 5 x 5 (x 5) half-support cells holds fewer candidates than 3 x 3 (x 3) support-wide
+cells, and is faster to scan); the direct search is the same structure with a single cell that
+holds every particle, so the same loops serve both. The bins are built by a counting sort
+(O(N)). Each row of the block is one contiguous range of ``order``.
 
 Two particles are neighbours when ``|x_a - x_b| <= radius`` (the support radius), a != b.
 """
@@ -20,7 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import jit
+from numba import literally
+
+from ._jit import call_with_literals, jit
+from .vectors import dot, load, sub
 
 SEARCH_METHODS = ("grid", "direct")
 
@@ -40,7 +42,7 @@ class CellGrid:
     cell_size: float
     nx: int
     ny: int
-    cell_start: np.ndarray  # (nx*ny + 1,) start of each cell's run in ``order``
+    cell_start: np.ndarray  # (nx*ny*nz + 1,) start of each cell's run in ``order``
     order: np.ndarray  # particle indices sorted by cell
     cell_of: np.ndarray  # cell index of each particle
     nz: int = 1
@@ -60,8 +62,8 @@ class CellGrid:
         upper = np.asarray(upper, dtype=np.float64)
         span = float(np.max(upper - lower))
         dim = len(lower)
-        if dim not in (2, 3) or (bins and dim != 2):
-            raise ValueError(f"a cell grid has 2 or 3 axes (bins: 2), got {dim}")
+        if dim not in (2, 3):
+            raise ValueError(f"a cell grid has 2 or 3 axes, got {dim}")
         if method == "direct":
             cell_size = max(span, radius) * 2.0 + 1.0
             counts = [1] * dim
@@ -75,7 +77,7 @@ class CellGrid:
             cell_size = max(cell_size, span / (side - 1.0))
             counts = [max(1, int(np.ceil((upper[d] - lower[d]) / cell_size)) + 1) for d in range(dim)]
         nx, ny, nz = (c + 2 * REACH for c in counts + [1 - 2 * REACH] * (3 - dim))
-        ncell, nb = (nx * ny, n) if bins else (0, 0)
+        ncell, nb = (nx * ny * nz, n) if bins else (0, 0)
         return cls(
             origin=lower.copy(), cell_size=float(cell_size), nx=nx, ny=ny,
             cell_start=np.zeros(ncell + 1, dtype=np.int64),
@@ -84,32 +86,8 @@ class CellGrid:
 
     def build(self, x: np.ndarray) -> None:
         """Bin the particles at positions ``x`` (counting sort)."""
-        bin_particles(x, self.origin, self.cell_size, self.nx, self.ny,
-                      self.cell_of, self.cell_start, self.order)
-
-
-@jit(inline=True)
-def cell_coords(x0, x1, origin, cell_size, nx, ny):
-    """Column and row (i, j) of the cell of the point (x0, x1), clamped into the real cells."""
-    i = int(np.floor((x0 - origin[0]) / cell_size)) + REACH
-    j = int(np.floor((x1 - origin[1]) / cell_size)) + REACH
-    return min(max(i, REACH), nx - 1 - REACH), min(max(j, REACH), ny - 1 - REACH)
-
-
-@jit(inline=True)
-def cell_index(x0, x1, origin, cell_size, nx, ny):
-    """Row-major cell number of the point (x0, x1), clamped into the real cells."""
-    i, j = cell_coords(x0, x1, origin, cell_size, nx, ny)
-    return j * nx + i
-
-
-@jit(inline=True)
-def block_row(cell_start, cell, nx, dj):
-    """Index range ``[lo, hi)`` (in cell order) of row ``dj`` (-REACH..REACH) of the block of
-    (2 REACH + 1)^2 cells around ``cell``: every loop over neighbour candidates walks the block
-    with this, row by row, ``for dj in range(-REACH, REACH + 1)``."""
-    row = cell + dj * nx
-    return cell_start[row - REACH], cell_start[row + REACH + 1]
+        bin_particles(x, self.origin, self.cell_size, self.nx, self.ny, self.nz, self.cell_of, self.cell_start,
+                      self.order, x.shape[1])
 
 
 @jit(inline=True)
@@ -141,18 +119,18 @@ def block_row_of(cell_start, cell, row, nx, nxy, dim):
 
 
 @jit()
-def bin_particles(x, origin, cell_size, nx, ny, cell_of, cell_start, order):
-    """Counting sort of particles into cells: ``order[cell_start[c]:cell_start[c+1]]`` is cell c."""
-    n = x.shape[0]
-    ncell = nx * ny
-    cell_start[:] = 0
+def counting_sort(cell_of, n, n_cells, cell_start, fill, order):
+    """Counting sort of the ``n`` particles by their cells ``cell_of`` (0 .. ``n_cells`` - 1), stable:
+    ``order[cell_start[c]:cell_start[c + 1]]`` are the particles of cell c, in the order they
+    come in. ``fill`` is work space of ``n_cells`` entries. (The one counting sort: the weakly
+    compressible scheme's :func:`~sphlab.schemes.wcsph.sort.sort_by_cell` numbers the cells of
+    its fluid window and sorts with it.)"""
+    cell_start[:n_cells + 1] = 0
     for a in range(n):
-        c = cell_index(x[a, 0], x[a, 1], origin, cell_size, nx, ny)
-        cell_of[a] = c
-        cell_start[c + 1] += 1
-    for c in range(ncell):
+        cell_start[cell_of[a] + 1] += 1
+    for c in range(n_cells):
         cell_start[c + 1] += cell_start[c]
-    fill = cell_start[:-1].copy()
+        fill[c] = cell_start[c]
     for a in range(n):
         c = cell_of[a]
         order[fill[c]] = a
@@ -160,55 +138,68 @@ def bin_particles(x, origin, cell_size, nx, ny, cell_of, cell_start, order):
 
 
 @jit()
-def _count_neighbours(x, radius, origin, cell_size, nx, cell_of, cell_start, order, counts):
-    r2max = radius * radius
-    for a in range(x.shape[0]):
-        ca = cell_of[a]
-        k = 0
-        for dj in range(-REACH, REACH + 1):
-            lo, hi = block_row(cell_start, ca, nx, dj)
-            for s in range(lo, hi):
-                b = order[s]
-                d0 = x[a, 0] - x[b, 0]
-                d1 = x[a, 1] - x[b, 1]
-                if b != a and d0 * d0 + d1 * d1 <= r2max:
-                    k += 1
-        counts[a] = k
+def bin_particles(x, origin, cell_size, nx, ny, nz, cell_of, cell_start, order, dim):
+    """The particles at ``x`` into the cells of the grid (:func:`axis_cell` per axis, cells numbered
+    x fastest, then y, then z), by :func:`counting_sort`."""
+    n = x.shape[0]
+    for a in range(n):
+        c = axis_cell(x[a, 0], origin[0], cell_size, nx) + nx * axis_cell(x[a, 1], origin[1], cell_size, ny)
+        if dim == 3:
+            c += nx * ny * axis_cell(x[a, 2], origin[2], cell_size, nz)
+        cell_of[a] = c
+    counting_sort(cell_of, n, nx * ny * nz, cell_start, np.empty(nx * ny * nz, np.int64), order)
+
+
+@jit(inline=True)
+def _neighbours_of(x, a, r2max, cell_of, cell_start, order, nx, nxy, index, k0, write, dim):
+    """The neighbours of particle ``a`` (within ``sqrt(r2max)``, not itself) in the order of the
+    block walk; returns their count and, with ``write``, writes them to ``index[k0:]``. Counting
+    and writing are the same code, so that counts and lists agree."""
+    k = 0
+    x_a = load(x, a, dim)
+    for row in range(block_rows(dim)):
+        lo, hi = block_row_of(cell_start, cell_of[a], row, nx, nxy, dim)
+        for s in range(lo, hi):
+            b = order[s]
+            r_ab = sub(x_a, load(x, b, dim))
+            if b != a and dot(r_ab, r_ab) <= r2max:
+                if write:
+                    index[k0 + k] = b
+                k += 1
+    return k
 
 
 @jit()
-def _fill_neighbours(x, radius, origin, cell_size, nx, cell_of, cell_start, order, start, index):
+def _neighbour_lists(x, radius, cell_of, cell_start, order, nx, nxy, start, index, write, dim):
+    """The lengths of the neighbour lists into ``start[1:]`` (``write`` False), or the lists
+    into ``index`` at ``start`` (``write`` True)."""
+    literally(dim)
     r2max = radius * radius
     for a in range(x.shape[0]):
-        ca = cell_of[a]
-        k = start[a]
-        for dj in range(-REACH, REACH + 1):
-            lo, hi = block_row(cell_start, ca, nx, dj)
-            for s in range(lo, hi):
-                b = order[s]
-                d0 = x[a, 0] - x[b, 0]
-                d1 = x[a, 1] - x[b, 1]
-                if b != a and d0 * d0 + d1 * d1 <= r2max:
-                    index[k] = b
-                    k += 1
-        # a fixed order (ascending particle index) makes every sum over neighbours reproducible
-        index[start[a]:k].sort()
+        k = _neighbours_of(x, a, r2max, cell_of, cell_start, order, nx, nxy, index, start[a], write, dim)
+        if write:
+            # a fixed order (ascending particle index) makes every sum over neighbours reproducible
+            index[start[a]:start[a] + k].sort()
+        else:
+            start[a + 1] = k
 
 
 def neighbour_lists(x: np.ndarray, radius: float, method: str = "grid"):
-    """CSR neighbour lists ``(start, index)``: the neighbours of a are ``index[start[a]:start[a+1]]``,
-    in ascending order. Used for static particles and by the tests."""
+    """CSR neighbour lists ``(start, index)`` of the particles at ``x`` (N, 2 or 3): the neighbours
+    of a are ``index[start[a]:start[a+1]]``, in ascending order. Used for static particles, the
+    benchmarks' pair counts and the tests."""
     x = np.ascontiguousarray(x, dtype=np.float64)
-    lower = x.min(axis=0) if len(x) else np.zeros(2)
-    upper = x.max(axis=0) if len(x) else np.zeros(2)
+    dim = x.shape[1] if x.ndim == 2 and x.shape[1] in (2, 3) else 2
+    lower = x.min(axis=0) if len(x) else np.zeros(dim)
+    upper = x.max(axis=0) if len(x) else np.zeros(dim)
     grid = CellGrid.for_box(lower, upper, radius, len(x), method)
     grid.build(x)
-    counts = np.zeros(len(x), dtype=np.int64)
-    _count_neighbours(x, radius, grid.origin, grid.cell_size, grid.nx, grid.cell_of,
-                      grid.cell_start, grid.order, counts)
     start = np.zeros(len(x) + 1, dtype=np.int64)
-    np.cumsum(counts, out=start[1:])
+    nxy = grid.nx * grid.ny
+    call_with_literals(_neighbour_lists, (10,), x, radius, grid.cell_of, grid.cell_start, grid.order, grid.nx, nxy,
+                       start, start, False, dim)
+    np.cumsum(start[1:], out=start[1:])
     index = np.zeros(start[-1], dtype=np.int64)
-    _fill_neighbours(x, radius, grid.origin, grid.cell_size, grid.nx, grid.cell_of,
-                     grid.cell_start, grid.order, start, index)
+    call_with_literals(_neighbour_lists, (10,), x, radius, grid.cell_of, grid.cell_start, grid.order, grid.nx, nxy,
+                       start, index, True, dim)
     return start, index

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..._jit import jit, prange
 from ...boundaries import WALL_ADAMI
-from ...neighbours import REACH, axis_cell, block_row_of, block_rows
+from ...neighbours import REACH, axis_cell, block_row_of, block_rows, counting_sort
 from ...particles import FLUID, VIRTUAL
 from ...physics.eos import tait_density, tait_pressure
 from ...vectors import load, store as store_vector
@@ -77,7 +77,6 @@ def sort_by_cell(x, kind, index, grid, adami, w, dim):
     wnxy = wnx * wny
     beyond = wnxy * wnz  # the last cell: the particles beyond the window
     cell_of, cell_start, fluid_start, fill, perm = w.cell_of, w.cell_start, w.fluid_start, w.fill, w.perm
-    cell_start[:beyond + 2] = 0
     fluid_start[:beyond + 2] = 0
     for a in range(n):
         i = gc[a, 0] - i0
@@ -86,21 +85,15 @@ def sort_by_cell(x, kind, index, grid, adami, w, dim):
         inside = 0 <= i < wnx and 0 <= j < wny and 0 <= k < wnz
         c = (k * wny + j) * wnx + i if inside else beyond
         cell_of[a] = c
-        cell_start[c + 1] += 1
         if kind[a] == FLUID:
             fluid_start[c + 1] += 1
+    counting_sort(cell_of, n, beyond + 1, cell_start, fill, perm)
     most = 0
     for c in range(beyond + 1):
         if c < beyond:  # (the last cell is never walked)
-            most = max(most, cell_start[c + 1])
-        cell_start[c + 1] += cell_start[c]
+            most = max(most, cell_start[c + 1] - cell_start[c])
         fluid_start[c + 1] += fluid_start[c]
-        fill[c] = cell_start[c]
     w.most_in_cell[0] = most
-    for a in range(n):
-        c = cell_of[a]
-        perm[fill[c]] = a
-        fill[c] += 1
     # within a cell, ascending index: the runs are short and nearly sorted (insertion sort)
     for k in range(1, n):
         a = perm[k]
