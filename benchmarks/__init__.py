@@ -12,13 +12,15 @@ Sections (``--only``):
 * ``cases``: the paper's cases at the paper's settings (plate 90 x 90 to steady state, tank
   50 x 50 for 5 s, the dam break's two columns with both presets to 0.3 s) with the paper's
   reported CPU times beside them (:mod:`benchmarks.cases`);
-* ``step``: one full fluid step on a dam-break-like block from 1e3 to 1e6 particles: time per
-  step, particle-steps and pair interactions per second (:mod:`benchmarks.step`);
+* ``step``: one full fluid step on a dam-break-like block from 1e3 to 1e6 particles, in 2D and
+  in 3D (``--dims``): time per step, particle-steps and pair interactions per second
+  (:mod:`benchmarks.step`);
 * ``search``: neighbour search alone, direct and grid (:mod:`benchmarks.search`);
 * ``compile``: JIT compile time on a cold cache and start-up on a warm one (:mod:`benchmarks.startup`);
 * ``whole``: the default ``sphlab run dambreak`` with its outputs, as a user runs it: solver time,
   time to the result, the whole command and their ratios (:mod:`benchmarks.whole`);
-* ``memory``: peak resident memory per particle at 1e6 particles (:mod:`benchmarks.memory`);
+* ``memory``: peak resident memory per particle at 1e6 particles, in 2D and 3D
+  (:mod:`benchmarks.memory`);
 * ``peers``: sphlab's default dam break beside PySPH's WCSPH scheme on the same particles and
   constants, alternating runs in fresh processes, with the same thread count (``--threads``,
   default 2): both solver times, their ratio, step counts and surge fronts at t = 0.1 and
@@ -74,6 +76,8 @@ def build_parser(prog: str = "python -m benchmarks") -> argparse.ArgumentParser:
     p.add_argument("--integrators", type=lambda s: [v for v in s.split(",") if v],
                    default=list(DEFAULT_INTEGRATORS), metavar="NAMES",
                    help="integrators of the step section (default predictor_corrector,symplectic)")
+    p.add_argument("--dims", type=lambda s: [int(v) for v in s.split(",") if v], default=[2, 3], metavar="D,...",
+                   help="dimensions of the step and memory sections (default 2,3)")
     p.add_argument("--direct-max", type=int, default=DEFAULT_DIRECT_MAX, metavar="N",
                    help=f"largest N for the direct search (default {DEFAULT_DIRECT_MAX})")
     p.add_argument("--cases", type=lambda s: [v for v in s.split(",") if v], default=None, metavar="NAMES",
@@ -99,6 +103,9 @@ def main(argv: list[str] | None = None, prog: str = "python -m benchmarks") -> i
     from . import cases, lab, memory, peers, search, startup, step, whole
     from .common import RESULTS_DIR, describe_machine, format_table, log, machine_info, threading_layer, write_json
 
+    if not args.dims or any(d not in (2, 3) for d in args.dims):
+        print(f"benchmarks: error: --dims must be 2, 3 or 2,3, got {','.join(map(str, args.dims))}", file=sys.stderr)
+        return 2
     bad = [i for i in args.integrators if i not in step.EVALUATIONS]
     if bad:
         print(f"benchmarks: error: unknown integrator(s) {', '.join(bad)}; choose from "

@@ -23,6 +23,12 @@ estimate), after one warm-up call that loads the compiled kernels, and times
 Pair interactions: the ordered pairs (a, b), a != b, within the kernel support, counted once on
 the initial positions with :func:`sphlab.neighbours.neighbour_lists` (every pair appears once
 from each side, as the gather loops visit it), times the rate evaluations per step.
+
+In 3D (``--dims 3``) the block is the 3D still-water tank (``sphlab run tank --set
+geometry.dim=3``): a cube of n x n x n fluid particles in a square basin, dummy walls below and on
+its four sides (three layers), the same scheme and settings; n is chosen so that fluid plus wall
+particles come closest to N. A 3D particle has about 3.5 times the neighbours of a 2D one, so the
+figure to compare between the two is the pair interactions per second.
 """
 
 from __future__ import annotations
@@ -41,19 +47,30 @@ DEFAULT_SIZES = (1_000, 10_000, 100_000, 1_000_000)
 DEFAULT_INTEGRATORS = ("predictor_corrector", "symplectic")
 
 
-def block_case(n: int, integrator: str = "predictor_corrector"):
-    """The dam-break case with n x n fluid particles in a square column (a = 0.114 m)."""
+def block_case(n: int, integrator: str = "predictor_corrector", dim: int = 2):
+    """The dam-break case with n x n fluid particles in a square column (a = 0.114 m); in 3D
+    the tank with n x n x n fluid particles in its square basin."""
     import sphlab
+    if dim == 3:
+        return sphlab.load_case("tank", overrides={
+            "geometry.dim": 3, "geometry.np": n, "time.integrator": integrator,
+            "output.plots": False, "output.vtk": False})
     return sphlab.load_case("dambreak", overrides={
         "geometry.dx": COLUMN / n, "geometry.column_width": COLUMN, "geometry.column_height": COLUMN,
         "geometry.tank_length": 2.0 * COLUMN, "time.integrator": integrator,
         "output.plots": False, "output.vtk": False})
 
 
-def side_for(n_target: int) -> int:
-    """Particles across the column so that fluid + walls come closest to ``n_target``."""
+def side_for(n_target: int, dim: int = 2) -> int:
+    """Particles across the column (the basin in 3D) so that fluid + walls come closest to
+    ``n_target``."""
     def total(n):
-        return block_case(n).particles.n
+        return block_case(n, dim=dim).particles.n
+    if dim == 3:  # walls grow as n^2: start from the cube root and walk down to the closest
+        n = max(4, round(n_target ** (1.0 / 3.0)))
+        while n > 4 and total(n - 1) >= n_target:
+            n -= 1
+        return n if n == 4 or abs(total(n) - n_target) <= abs(total(n - 1) - n_target) else n - 1
     # wall particles grow linearly with n: fit w(n) = w1 n + w0 on two small blocks
     n1, n2 = 20, 40
     w1 = ((total(n2) - n2 * n2) - (total(n1) - n1 * n1)) / (n2 - n1)
@@ -112,19 +129,26 @@ def run(args) -> list[dict[str, Any]]:
     import numba
     rows = []
     threads = numba.get_num_threads()
+    for dim in args.dims:
+        rows += run_dim(args, dim, threads)
+    return rows
+
+
+def run_dim(args, dim: int, threads: int) -> list[dict[str, Any]]:
+    rows = []
     for n_target in args.sizes:
-        side = side_for(n_target)
+        side = side_for(n_target, dim)
         for integrator in args.integrators:
-            case = block_case(side, integrator)
+            case = block_case(side, integrator, dim)
             n = case.particles.n
             counts = case.particles.counts()
             steps = args.steps or steps_for(n)
             pairs = count_pairs(case)
             evals = EVALUATIONS[integrator]
-            log(f"step: {integrator}, {side} x {side} fluid + {n - counts['fluid']} wall = {n} particles, "
-                f"{steps} steps x {args.repeat}")
+            log(f"step: {dim}D {integrator}, {' x '.join([str(side)] * dim)} fluid + {n - counts['fluid']} wall = "
+                f"{n} particles, {steps} steps x {args.repeat}")
             samples, dt, finite, builds = time_steps(case, steps, args.repeat)
-            bench = f"{integrator} N~{size_label(n_target)}"
+            bench = f"{integrator} N~{size_label(n_target)}" + (" 3D" if dim == 3 else "")
             role = ("one step = one rate evaluation" if evals == 1 else f"{evals} rate evaluations per step") + (
                 " (the fluid cases' default)" if integrator == "predictor_corrector" else "")
             note = (f"{counts['fluid']} fluid, {n - counts['fluid']} wall; {steps} steps at dt = {dt:.3g} s; "
@@ -133,7 +157,7 @@ def run(args) -> list[dict[str, Any]]:
             rows.append(make_row("step", bench, "time per step", "ms", [s * 1e3 for s in samples],
                                  particles=n, note=note))
             if integrator == "predictor_corrector":
-                every, _, finite_every, _ = time_steps(block_case(side, integrator), steps, args.repeat, skin=0.0)
+                every, _, finite_every, _ = time_steps(block_case(side, integrator, dim), steps, args.repeat, skin=0.0)
                 rows.append(make_row("step", bench, "time per step, lists built every step", "ms",
                                      [s * 1e3 for s in every], particles=n,
                                      note="skin 0" + ("" if finite_every else "; NON-FINITE STATE")))
