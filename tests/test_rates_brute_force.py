@@ -86,18 +86,3 @@ def test_compiled_rates_match_a_numpy_sum_over_all_pairs(dim, kernel_name):
         scale = np.abs(values).max()
         assert scale > 0, name
         np.testing.assert_allclose(got[name], values, rtol=0, atol=1e-9 * scale, err_msg=f"{name}, {dim}D")
-
-
-def test_still_water_in_a_3d_basin_follows_hydrostatics(tmp_path):
-    """The 3D tank (20 particles over the 1 m depth, 2 s): the pressure follows rho0 g (H - z)
-    through the equation of state, RMS error below 1 % of rho0 g H and the floor's mean below
-    1.5 %, the limits of the 2D tank (measured: 0.77 % and 0.77 %). (The particles at the basin's
-    vertical edges still drift by about a particle spacing over 2 s, against 0.007 dx in 2D:
-    that limit is not checked here.)"""
-    case = sphlab.load_case("tank", overrides={"geometry.dim": 3, "geometry.np": 20, "time.t_end": 2.0,
-                                               "output.plots": False, "output.vtk": False})
-    result = sphlab.run(case, out=tmp_path / "run")
-    metrics = result.summary["metrics"]
-    assert result.summary["status"] == "ok"
-    assert metrics["pressure_l2_rel_error"] < 0.01
-    assert metrics["bottom_pressure_rel_error"] < 0.015

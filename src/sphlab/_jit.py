@@ -75,17 +75,13 @@ FASTMATH = False
 
 VECTORISE = frozenset({"contract", "reassoc", "arcp"})
 """Fast-math flags of the pair loops (``@jit(parallel=True, vectorise=True)``): ``reassoc`` lets
-LLVM split a particle's sums over its neighbours into SIMD lanes (gathered loads, partial sums
-added at the end), ``contract`` fuses multiply-adds. Measured on the 1e5-particle dam-break
-block, one thread: rates pass 32 ms with exact arithmetic, 27 ms with ``reassoc``, 20 ms with
-both; the dam-break size (2,300 particles) 0.71 -> 0.33 ms. No flag assumes away NaN, infinity
-or signed zeros. The order of the partial sums depends only on the code and on the number of
-neighbours, never on the thread count, on where the arrays lie in memory or on what the cache
-held: every run executes the cache file's code (:func:`_from_cache_file`; freshly compiled
-in-memory code summed in other lanes on an AMD Zen 2 CPU), and ``tests/test_jit_cache.py``
-compares a fresh compile with a cache load, bit for bit. So every determinism promise holds on
-one machine; a CPU with wider vectors sums in other lanes,
-so last bits may differ between machines."""
+LLVM split a particle's sums over its neighbours into SIMD lanes (partial sums added at the end),
+``contract`` fuses multiply-adds. No flag assumes away NaN, infinity or signed zeros. The order
+of the partial sums depends only on the code and on the number of neighbours, never on the
+thread count or on where the arrays lie in memory; every run executes the cache file's code
+(:func:`_from_cache_file`), so a fresh compile and a cache load give the same bits
+(``tests/test_jit_cache.py``). A CPU with other vector widths sums in other lanes: last bits may
+differ between machines. (What the flags gained: docs/time_stepping.md.)"""
 
 JIT_OPTIONS = dict(cache=True, fastmath=FASTMATH, error_model="numpy", nogil=True)
 """Options of every compiled kernel: cached; no division-by-zero checks (``error_model="numpy"``;
@@ -186,8 +182,8 @@ dispatcher.compile(sig)
 def _from_cache_file(dispatcher, sig: tuple):
     """The entry point of ``dispatcher`` for the argument types ``sig``, always the code of the
     cache file. Code compiled in memory and the same code written to the cache and loaded back as
-    object code are not always the same machine code (with the pair loops' fast-math flags, on an
-    AMD Zen 2 CPU, their sums differed in the last bits), and a process that compiled a loop
+    object code are not always the same machine code (with the pair loops' fast-math flags their
+    sums can differ in the last bits: docs/time_stepping.md, Determinism), and a process that compiled a loop
     keeps running its in-memory version. So a function missing from the cache is compiled in a
     child process, which writes the cache file, and this process loads it: a run gives the same
     bits whether its kernels were compiled first or found in the cache. Where the child cannot
