@@ -137,6 +137,42 @@ def test_momentum_conserved(kernel_name, form):
     assert relative_momentum_residual(m, acc) < MOMENTUM_RTOL
 
 
+def random_cloud_3d(seed: int = 6):
+    """343 fluid particles in 3D: a perturbed cubic lattice of spacing DX, random velocities,
+    densities within +-1 %, masses +-20 %."""
+    rng = np.random.default_rng(seed)
+    i, j, k = np.meshgrid(np.arange(7), np.arange(7), np.arange(7), indexing="ij")
+    x = (np.column_stack([i.ravel(), j.ravel(), k.ravel()]) + 0.5) * DX
+    x += rng.uniform(-0.25, 0.25, x.shape) * DX
+    n = len(x)
+    v = rng.normal(0.0, 0.5, (n, 3))
+    rho = RHO0 * (1.0 + rng.uniform(-0.01, 0.01, n))
+    m = RHO0 * DX ** 3 * rng.uniform(0.8, 1.2, n)
+    return np.ascontiguousarray(x), v, rho, m
+
+
+def test_momentum_and_energy_identities_in_3d():
+    """The identities of the two tests above with vectors of three components: the pair forces
+    are antisymmetric (momentum to round-off, laminar viscosity and density diffusion on), and
+    without laminar viscosity the kinetic and internal energy rates cancel."""
+    x, v, rho, m = random_cloud_3d()
+    gravity = (0.0, 0.0, 0.0)
+    prm = make_model(CUBIC, density_diffusion=diffusion("fourtakas"), gravity=gravity,
+                     laminar_viscosity=LaminarViscosity(1.0))
+    _, acc, _, _, _ = rate_evaluation(CUBIC, prm, x, v, rho, m)
+    assert acc.shape == (len(x), 3)
+    assert np.abs(m[:, None] * acc).sum() > 1e3 * RHO0 * DX ** 3
+    assert relative_momentum_residual(m, acc) < MOMENTUM_RTOL
+    inviscid = make_model(CUBIC, density_diffusion=diffusion("fourtakas"), gravity=gravity,
+                          laminar_viscosity=LaminarViscosity(0.0))
+    _, acc, de, _, _ = rate_evaluation(CUBIC, inviscid, x, v, rho, m)
+    kinetic = m * np.einsum("ij,ij->i", v, acc)
+    internal = m * de
+    scale = np.abs(kinetic).sum() + np.abs(internal).sum()
+    assert scale > 0.0
+    assert abs(kinetic.sum() + internal.sum()) < 1e-12 * scale
+
+
 def test_momentum_direct_search_and_cspm_gradient():
     """The direct (all-pairs) search gives the same conserving rates; the CSPM pressure gradient
     is not antisymmetric, and the same measure sees it."""
