@@ -267,6 +267,21 @@ def _workers_ignore_sigint():
         signal.signal(signal.SIGINT, old)
 
 
+@contextlib.contextmanager
+def _ctrl_c_sets(event: threading.Event):
+    """While the sweep waits for its runs, SIGINT (Ctrl-C) sets ``event`` instead of raising
+    KeyboardInterrupt wherever the main thread happens to be: inside Dask's client code, which
+    may catch it, the interrupt could be lost. The waiting loop looks at the event every second."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, lambda signum, frame: event.set())
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def dashboard(client) -> str:
     """Where the cluster's dashboard is (it needs bokeh)."""
     import importlib.util
@@ -377,17 +392,21 @@ def _run_all(client, case_ref: str, runs: list[SweepRun], out: Path, progress: b
             bar.set_postfix_str(f"{r.name}: {row['status']}", refresh=False)
 
     interrupted = False
+    ctrl_c = threading.Event()
     try:
         pending = set(futures)
-        while pending:  # with a bar, every second: the simulated time of the running runs
-            try:
-                done, pending = wait(pending, timeout=1.0 if bar is not None else None, return_when="FIRST_COMPLETED")
-            except TimeoutError:
-                done = set()
-            for future in done:
-                collect(future)
-            if bar is not None:
-                bar.set_postfix_str(running_text(out, [futures[f] for f in pending]))
+        with _ctrl_c_sets(ctrl_c):
+            while pending:  # every second: Ctrl-C asked? (and with a bar, the runs' simulated time)
+                try:
+                    done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    done = set()
+                for future in done:
+                    collect(future)
+                if bar is not None:
+                    bar.set_postfix_str(running_text(out, [futures[f] for f in pending]))
+                if ctrl_c.is_set() and pending:
+                    raise KeyboardInterrupt
     except KeyboardInterrupt:
         interrupted = True
         log("sweep interrupted: the runs not started are not started, the running ones stop with a checkpoint")
