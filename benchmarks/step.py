@@ -27,8 +27,9 @@ from each side, as the gather loops visit it), times the rate evaluations per st
 In 3D (``--dims 3``) the block is the 3D still-water tank (``sphlab run tank --set
 geometry.dim=3``): a cube of n x n x n fluid particles in a square basin, dummy walls below and on
 its four sides (three layers), the same scheme and settings; n is chosen so that fluid plus wall
-particles come closest to N. A 3D particle has about 3.5 times the neighbours of a 2D one, so the
-figure to compare between the two is the pair interactions per second.
+particles come closest to N. A 3D particle has about three times the neighbours of a 2D one (53
+pairs per particle in the support against 20 at 1e5), so the figure to compare between the two
+is the pair interactions per second.
 """
 
 from __future__ import annotations
@@ -64,8 +65,12 @@ def block_case(n: int, integrator: str = "predictor_corrector", dim: int = 2):
 def side_for(n_target: int, dim: int = 2) -> int:
     """Particles across the column (the basin in 3D) so that fluid + walls come closest to
     ``n_target``."""
+    totals: dict[int, int] = {}
+
     def total(n):
-        return block_case(n, dim=dim).particles.n
+        if n not in totals:
+            totals[n] = block_case(n, dim=dim).particles.n
+        return totals[n]
     if dim == 3:  # walls grow as n^2: start from the cube root and walk down to the closest
         n = max(4, round(n_target ** (1.0 / 3.0)))
         while n > 4 and total(n - 1) >= n_target:

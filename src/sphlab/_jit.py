@@ -134,6 +134,12 @@ def _cheap_key(args, literal_positions) -> tuple:
     return tuple(key)
 
 
+def forget_last_call(dispatcher) -> None:
+    """Drop what :func:`call_with_literals` holds of ``dispatcher``'s latest call (its arguments,
+    for the fast path of the next one): for a call whose arrays are not used again."""
+    _LAST_CALL.pop(dispatcher, None)
+
+
 def call_with_literals(dispatcher, literal_positions: tuple[int, ...], *args):
     """Call ``dispatcher(*args)`` where the arguments at ``literal_positions`` are compiled as
     constants (``numba.literally``), without paying for the literal dispatch on every call.

@@ -21,7 +21,7 @@ import numpy as np
 
 from numba import literally
 
-from ._jit import call_with_literals, jit
+from ._jit import call_with_literals, forget_last_call, jit
 from .vectors import dot, load, sub
 
 SEARCH_METHODS = ("grid", "direct")
@@ -93,8 +93,8 @@ class CellGrid:
 @jit(inline=True)
 def axis_cell(x_d, origin_d, cell_size, n_d):
     """Cell number along one axis (of ``n_d`` cells, ghost layers included) of the coordinate
-    ``x_d``, clamped into the real cells: the per-axis rule of :func:`cell_coords`, for a grid
-    of 2 or 3 axes."""
+    ``x_d``, clamped into the real cells (a point outside the grid's box goes to its edge
+    cell), for a grid of 2 or 3 axes."""
     i = int(np.floor((x_d - origin_d) / cell_size)) + REACH
     return min(max(i, REACH), n_d - 1 - REACH)
 
@@ -111,7 +111,7 @@ def block_row_of(cell_start, cell, row, nx, nxy, dim):
     """Index range ``[lo, hi)`` (in cell order) of row ``row`` (0 .. :func:`block_rows` - 1) of
     the block of (2 REACH + 1)^dim cells around ``cell``, in a grid of ``nx`` cells along x and
     ``nxy`` in a layer of constant z: rows by increasing y, then z, so that the block is walked
-    in memory order. In 2D, row r is :func:`block_row`'s ``dj = r - REACH``."""
+    in memory order (in 2D, row r is the row of cells ``dj = r - REACH`` away along y)."""
     dj = row % (2 * REACH + 1) - REACH
     dk = row // (2 * REACH + 1) - REACH * (dim - 2)
     start = cell + dj * nx + dk * nxy
@@ -202,4 +202,5 @@ def neighbour_lists(x: np.ndarray, radius: float, method: str = "grid"):
     index = np.zeros(start[-1], dtype=np.int64)
     call_with_literals(_neighbour_lists, (10,), x, radius, grid.cell_of, grid.cell_start, grid.order, grid.nx, nxy,
                        start, index, True, dim)
+    forget_last_call(_neighbour_lists)  # (its arrays, the lists among them, are not held after the call)
     return start, index

@@ -405,7 +405,7 @@ def _run_all(client, case_ref: str, runs: list[SweepRun], out: Path, progress: b
                     collect(future)
                 if bar is not None:
                     bar.set_postfix_str(running_text(out, [futures[f] for f in pending]))
-                if ctrl_c.is_set() and pending:
+                if ctrl_c.is_set():  # (with nothing pending the stop path has nothing to stop)
                     raise KeyboardInterrupt
     except KeyboardInterrupt:
         interrupted = True

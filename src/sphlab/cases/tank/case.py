@@ -9,7 +9,7 @@ the height is then the last axis, z.
 
 * ``physics.pressure_form = "standard"``: real pressure, gravity in the momentum equation and the
   Tait EOS. The tank starts in hydrostatic equilibrium: the density of each particle is the
-  hydrostatic one through the EOS and its mass is rho_i dx^2.
+  hydrostatic one through the EOS and its mass is rho_i dx^dim.
 * ``physics.pressure_form = "modified"``: the paper's modified pressure (eqs. 15-18): gravity is
   absorbed in the pressure, so a tank at rho0 feels no force at all.
 """
