@@ -7,17 +7,16 @@ while the solver steps. Once the run's first compiled call has loaded the kernel
 (:meth:`BackgroundOutputs.start`), it runs the hooks' start (the layer above loads the plotting
 library there: a few tenths of a second at the end otherwise), writes each snapshot (a copy of
 the state, taken on the run's thread), then hands it to the hooks (:class:`OutputHooks`: the
-ParaView file, the snapshot's frame of the animation). A snapshot's write is mostly waiting for the disk (its two fsyncs: 47 of the 53 ms
-of a dam-break snapshot), which the solver no longer waits for. Jobs run in order; after a failed
+ParaView file, the snapshot's frame of the animation). A snapshot's write is mostly waiting for
+the disk (its two fsyncs), which the solver no longer waits for. Jobs run in order; after a failed
 snapshot no later one is written, and the run's thread raises the failure (with the file's name)
 at its next snapshot, checkpoint or the end. The run waits for every job before its final figures
 and report, so that every file is complete when the run returns.
 
 The hooks' own work (ParaView files, frames, figures, report: Python and Matplotlib) runs in
-forked child processes where it can (:func:`hooks_for_run`). On the output thread it took Python's
-lock in turn with the run's thread, which needs it each time a compiled call returns; measured on
-the default dam break (2 cores), the solver stepped 2.6-3.0 s with the hooks on that thread and
-1.6-1.9 s with no hooks at all, while a separate process as busy (at nice +15) cost it 0-0.35 s.
+forked child processes where it can (:func:`hooks_for_run`): on the output thread it would take
+Python's lock in turn with the run's thread, which needs it each time a compiled call returns.
+(What each of these choices measured: docs/time_stepping.md, "Output beside the solver".)
 """
 
 from __future__ import annotations
@@ -37,9 +36,7 @@ from typing import Callable
 
 NICENESS = 15
 """Scheduling priority the output thread gives itself on Linux (``nice`` +15): when the solver's
-threads want both cores, the output work waits for a free moment instead of stalling them.
-Measured on the dam break (2 cores, snapshots, VTK and animation frames beside the solver):
-stepping 4.54 -> 4.11 s (medians of 3 alternations), the whole process A/B 0.94 (5 pairs)."""
+threads want both cores, the output work waits for a free moment instead of stalling them."""
 
 
 def _yield_to_solver() -> None:
