@@ -107,6 +107,16 @@ def vectorised(f):
 # ---------------------------------------------------------------------------------------------
 
 
+def relative_energy_rate(m, v, acc, de):
+    """|sum_a m_a (de_a + v_a . a_a)| / sum_a (|m_a de_a| + |m_a v_a . a_a|): the total energy's
+    rate relative to its terms (which must not all vanish)."""
+    kinetic = m * np.einsum("ij,ij->i", v, acc)
+    internal = m * de
+    scale = np.abs(kinetic).sum() + np.abs(internal).sum()
+    assert scale > 0.0
+    return abs(kinetic.sum() + internal.sum()) / scale
+
+
 def relative_momentum_residual(m, acc):
     """|sum_a m_a a_a| / sum_a |m_a a_a| (largest component)."""
     f = m[:, None] * acc
@@ -166,11 +176,7 @@ def test_momentum_and_energy_identities_in_3d():
     inviscid = make_model(CUBIC, density_diffusion=diffusion("fourtakas"), gravity=gravity,
                           laminar_viscosity=LaminarViscosity(0.0))
     _, acc, de, _, _ = rate_evaluation(CUBIC, inviscid, x, v, rho, m)
-    kinetic = m * np.einsum("ij,ij->i", v, acc)
-    internal = m * de
-    scale = np.abs(kinetic).sum() + np.abs(internal).sum()
-    assert scale > 0.0
-    assert abs(kinetic.sum() + internal.sum()) < 1e-12 * scale
+    assert relative_energy_rate(m, v, acc, de) < 1e-12
 
 
 def test_momentum_direct_search_and_cspm_gradient():
@@ -264,12 +270,8 @@ def test_total_energy_rate_vanishes_without_laminar_viscosity(kernel_name):
     x, v, rho, m = random_cloud(seed=4)
     prm = make_model(kernel_name, laminar_viscosity=LaminarViscosity(0.0))
     _, acc, de, _, _ = rate_evaluation(kernel_name, prm, x, v, rho, m)
-    kinetic = m * np.einsum("ij,ij->i", v, acc)
-    internal = m * de
-    scale = np.abs(kinetic).sum() + np.abs(internal).sum()
-    assert scale > 0.0
     # Same round-off argument as for momentum (pairs summed twice in another order): 1e-12.
-    assert abs(kinetic.sum() + internal.sum()) < 1e-12 * scale
+    assert relative_energy_rate(m, v, acc, de) < 1e-12
 
 
 # ---------------------------------------------------------------------------------------------
