@@ -80,14 +80,30 @@ def eos_constants(params: dict[str, Any], height: float) -> tuple[float, float]:
     return c0, tait_b(rho0, c0, gamma)
 
 
-def support_dx(params: dict[str, Any], kernel, h_over_dx: float) -> float:
+AUTO_KERNEL = {2: "cubic_spline", 3: "quintic_spline"}
+"""The kernel of ``physics.kernel = "auto"`` per dimension: the paper's cubic spline in 2D; in 3D
+the quintic spline at h = dx (:func:`support_dx`), because water at rest on a cubic lattice does
+not stay at rest with the cubic spline in 3D at any support tried (docs/tank.md)."""
+
+
+def kernel_name(params: dict[str, Any], dim: int) -> str:
+    """The case's kernel: ``physics.kernel``, or for "auto" :data:`AUTO_KERNEL` of ``dim``."""
+    name = params["physics.kernel"]
+    return AUTO_KERNEL[dim] if name == "auto" else name
+
+
+def support_dx(params: dict[str, Any], kernel, h_over_dx: float, dim: int = 2) -> float:
     """Support radius in units of dx: the case value, or for "auto" h = h_over_dx dx for kernels of
     support 2h or more (the quintic spline at h = 0.8 dx, the same 2.4 dx support as the cubic,
     lets the tank's free surface lift off within 1 s; at h = 1.2 dx it holds), and a support of
-    2 h_over_dx dx for Lucy's kernel (support h)."""
+    2 h_over_dx dx for Lucy's kernel (support h). In 3D, "auto" is h = dx (the quintic spline's
+    support 3 dx, as Morris, Fox & Zhu 1997 use it): the 3D tank holds still there, and less so
+    with a wider support (docs/tank.md)."""
     value = params["physics.support_dx"]
     if value != "auto":
         return float(value)
+    if dim == 3:
+        return kernel.support
     return h_over_dx * max(kernel.support, 2.0)
 
 
@@ -119,8 +135,8 @@ def fluid_model(params: dict[str, Any], *, dx: float, height: float, gravity: fl
     particle spacing dx and water height H, from its parameters, in ``dim`` dimensions (gravity
     along the last axis; the free-surface threshold, given for 2D, scaled to 3D as Lee et al.
     (2008) set it: 1.5 of the bulk's 2 in 2D, 2.4 of 3 in 3D)."""
-    kernel = get_kernel(params["physics.kernel"])
-    h = support_dx(params, kernel, h_over_dx) * dx / kernel.support
+    kernel = get_kernel(kernel_name(params, dim))
+    h = support_dx(params, kernel, h_over_dx, dim) * dx / kernel.support
     c0, b = eos_constants(params, height)
     rho0 = params["physics.rho0"]
     model = FluidModel(

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..base import Case, CaseDefinition, LiveCurve, LivePlot, schema_with
+from ..base import COMMON_SCHEMA, Case, CaseDefinition, LiveCurve, LivePlot, schema_with
 from ...config import Param
 from ...schemes.wcsph import WeaklyCompressible
 from ...boundaries import basin_wall_layers
@@ -49,6 +49,9 @@ class TankCase(CaseDefinition):
                                      "one rate evaluation per step).",
                                      choices=("euler", "symplectic_euler", "symplectic", "predictor_corrector")),
             "output.every": Param(0.5, "Interval between snapshots.", low=0.0, low_open=True, unit="s"),
+            "physics.kernel": Param("auto", 'Smoothing kernel; "auto": the cubic spline in 2D, the quintic spline '
+                                    'at h = dx in 3D (where water on the cubic spline does not stay at rest).',
+                                    choices=("auto",) + COMMON_SCHEMA["physics.kernel"].choices),
         },
         {
             "geometry.width": Param(1.0, "Tank width (and water width).", low=0.0, low_open=True, unit="m"),
