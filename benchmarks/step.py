@@ -27,9 +27,9 @@ from each side, as the gather loops visit it), times the rate evaluations per st
 In 3D (``--dims 3``) the block is the 3D still-water tank (``sphlab run tank --set
 geometry.dim=3``): a cube of n x n x n fluid particles in a square basin, dummy walls below and on
 its four sides (three layers), the same scheme and settings; n is chosen so that fluid plus wall
-particles come closest to N. A 3D particle has about three times the neighbours of a 2D one (53
-pairs per particle in the support against 20 at 1e5), so the figure to compare between the two
-is the pair interactions per second.
+particles come closest to N. A 3D particle (the quintic spline at h = dx, the 3D tank's kernel) has
+about five times the neighbours of a 2D one (103 pairs per particle in the support against 20
+at 1e5), so the figure to compare between the two is the pair interactions per second.
 """
 
 from __future__ import annotations
