@@ -63,6 +63,16 @@ BAD_SETS = [
     pytest.param("dambreak", ["neighbours.search=octree"], ["neighbours.search", '"grid"', '"direct"'],
                  id="unknown-search"),
     pytest.param("tank", ["geometry.dim=0"], ["geometry.dim", "0", "one of 2, 3"], id="unknown-integer-choice"),
+    pytest.param("dambreak3d", ["geometry.box_x=3.5"], ["geometry.box_x", "inside the tank"], id="box-outside-tank"),
+    pytest.param("dambreak3d", ["geometry.column_length=2.5"], ["geometry.column_length", "overlaps the box"],
+                 id="column-over-box"),
+    pytest.param("dambreak3d", ["probes.heights_x=0.496,0.992,1.488,4.0"], ["probes.heights_x", "outside the tank"],
+                 id="gauge-outside-tank"),
+    pytest.param("dambreak3d", ["probes.heights_x=0.7,0.992,1.488,2.638"], ["probes.heights_x", "inside the box"],
+                 id="gauge-inside-box"),
+    pytest.param("dambreak3d", ["probes.heights_x=0.5,1"], ["probes.heights_x", "four", "x positions"],
+                 id="gauge-count"),
+    pytest.param("dambreak3d", ["geometry.box_height=0.1"], ["geometry.box_height", "P4"], id="sensor-off-the-box"),
     pytest.param("plate", ["output.plots=maybe"], ["output.plots", "true or false"], id="not-bool"),
     pytest.param("plate", ["geometry.np"], ["geometry.np", "KEY=VALUE"], id="set-without-equals"),
     pytest.param("plate", ["=3"], ["KEY=VALUE"], id="set-without-key"),
@@ -171,7 +181,7 @@ def test_console_script_lists_cases():
     proc = subprocess.run(["sphlab", "cases"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0
     assert proc.stderr == ""
-    assert {line.split()[0] for line in proc.stdout.splitlines()} == {"plate", "tank", "dambreak"}
+    assert {line.split()[0] for line in proc.stdout.splitlines()} == {"plate", "tank", "dambreak", "dambreak3d"}
 
 
 def test_the_command_prints_the_result_then_where_the_report_is(tmp_path):
@@ -218,7 +228,7 @@ def test_cases_lists_the_builtin_cases(capsys):
     code, out, err = run_cli(["cases"], capsys)
     assert code == 0 and err == ""
     lines = out.strip().splitlines()
-    assert sorted(line.split()[0] for line in lines) == ["dambreak", "plate", "tank"]
+    assert sorted(line.split()[0] for line in lines) == ["dambreak", "dambreak3d", "plate", "tank"]
     assert all(len(line.split()) > 1 for line in lines)  # each with a description
 
 

@@ -37,6 +37,7 @@ BASE = {
     "plate": {"geometry.np": 8, "time.t_end": 1e-4, "output.every": 5e-5},
     "tank": {"geometry.np": 8, "time.t_end": 1e-3, "output.every": 5e-4},
     "dambreak": {"geometry.dx": 0.0114, "time.t_end": 3e-3, "output.every": 1e-3},
+    "dambreak3d": {"geometry.dx": 0.08, "time.t_end": 3e-3, "output.every": 1e-3},
 }
 QUIET = {"output.plots": False, "output.vtk": False}
 

@@ -22,7 +22,7 @@ def _tank(form="standard", **metrics):
 
 
 def test_every_case_has_criteria():
-    assert set(validate.ACCEPTANCE) == set(validate.CASE_NAMES) == {"plate", "tank", "dambreak"}
+    assert set(validate.ACCEPTANCE) == set(validate.CASE_NAMES) == {"plate", "tank", "dambreak", "dambreak3d"}
     assert validate.REFERENCE_SETTINGS["plate"] == {"geometry.np": 50, "boundary.virtual": "layered"}
     assert validate.REFERENCE_SETTINGS["tank"]["geometry.np"] == 50
 

@@ -45,12 +45,17 @@ def assert_accepted(result) -> None:
     assert all(c.passed for c in checks), "\n" + format_table(checks)
 
 
+PAPER_CASES = ("plate", "tank", "dambreak")
+"""The cases validated here at full length; the 3D dam break's 6 s take minutes, so its quick
+form runs in tests/test_dambreak3d.py and its full run in benchmarks/ and docs/dambreak3d.md."""
+
+
 @pytest.fixture(scope="module")
 def validated(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
-    """``sphlab validate -o DIR``: every case at its reference settings, full length, in a
-    process of its own (the run folders stay for the tests below)."""
+    """``sphlab validate plate tank dambreak -o DIR``: the paper's cases at their reference
+    settings, full length, in a process of its own (the run folders stay for the tests below)."""
     out = tmp_path_factory.mktemp("validate") / "runs"
-    done = subprocess.run([*SPHLAB, "validate", "-o", str(out), "--quiet"], capture_output=True, text=True,
+    done = subprocess.run([*SPHLAB, "validate", *PAPER_CASES, "-o", str(out), "--quiet"], capture_output=True, text=True,
                           timeout=3600)
     return out, done
 
@@ -60,7 +65,8 @@ def test_sphlab_validate_passes_every_case(validated):
     assert done.returncode == 0, done.stdout + done.stderr
     assert "all checks pass" in done.stdout and "quick" not in done.stdout
     table = done.stdout.splitlines()
-    for case in CASE_NAMES:
+    assert set(CASE_NAMES) == set(PAPER_CASES) | {"dambreak3d"}
+    for case in PAPER_CASES:
         checks = check_run(out / case)  # the table applied again to the run folder
         assert checks and all(c.passed for c in checks), format_table(checks)
         assert {c.metric for c in checks} == {c.metric for c in ACCEPTANCE[case]}

@@ -39,14 +39,20 @@ def basin_wall_layers(side: float, z_top: float, dx: float, layers: int) -> np.n
     """Lattice wall particles of an open square basin [0, side]^2 x [0, z_top] (3D): ``layers``
     layers below the floor and beside the four side walls, spacing dx, the first layer dx/2
     outside the basin, aligned with a fluid lattice at (i + 1/2) dx (:func:`wall_layers` in 3D)."""
-    n = int(round(side / dx))
-    nz = int(round(z_top / dx))
-    i = np.arange(-layers, n + layers)
-    k = np.arange(-layers, nz)
-    ii, jj, kk = np.meshgrid(i, i, k, indexing="ij")
-    inside = (ii >= 0) & (ii < n) & (jj >= 0) & (jj < n) & (kk >= 0)
-    cells = np.column_stack([ii[~inside], jj[~inside], kk[~inside]])
-    return (cells + 0.5) * dx
+    n, nz = int(round(side / dx)), int(round(z_top / dx))
+    return open_box_wall_layers((n, n, nz), (dx, dx, dx), layers)
+
+
+def open_box_wall_layers(cells, spacing, layers: int) -> np.ndarray:
+    """Lattice wall particles around an open box of ``cells`` (nx, ny, nz) lattice cells of
+    ``spacing`` (sx, sy, sz), its corner at the origin: ``layers`` layers below the floor and
+    beside the four side walls, the first half a spacing outside the box."""
+    nx, ny, nz = cells
+    ii, jj, kk = np.meshgrid(np.arange(-layers, nx + layers), np.arange(-layers, ny + layers),
+                             np.arange(-layers, nz), indexing="ij")
+    inside = (ii >= 0) & (ii < nx) & (jj >= 0) & (jj < ny) & (kk >= 0)
+    lattice = np.column_stack([ii[~inside], jj[~inside], kk[~inside]])
+    return (lattice + 0.5) * np.asarray(spacing, dtype=np.float64)
 
 
 def wall_line(p0, p1, spacing: float) -> np.ndarray:

@@ -16,10 +16,11 @@ import numpy as np
 from ..config import CaseError, read_toml
 from .base import Case, CaseDefinition
 from .dambreak import CASE as DAMBREAK
+from .dambreak3d import CASE as DAMBREAK3D
 from .plate import CASE as PLATE
 from .tank import CASE as TANK
 
-CASES: dict[str, CaseDefinition] = {c.name: c for c in (PLATE, TANK, DAMBREAK)}  # the paper's order (4.1-4.3)
+CASES: dict[str, CaseDefinition] = {c.name: c for c in (PLATE, TANK, DAMBREAK, DAMBREAK3D)}  # the paper's order (4.1-4.3), then 3D
 
 
 def builtin_cases() -> dict[str, CaseDefinition]:
