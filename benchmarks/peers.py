@@ -1,4 +1,5 @@
-"""sphlab beside a peer code: PySPH's weakly compressible SPH on sphlab's default dam break.
+"""sphlab beside a peer code: PySPH's weakly compressible SPH on sphlab's default dam break, and
+PySPH's own 3D dam break beside sphlab's (:mod:`benchmarks.peers3d`).
 
 PySPH (https://pysph.readthedocs.io) is an optional extra (``pip install -e ".[peers]"``, which
 builds PySPH 1.0b2 from source with a C compiler); without it the section says so in one line
@@ -235,11 +236,13 @@ def _env(threads: int) -> dict[str, str]:
     return env
 
 
-def run_worker(code: str, t_end: float | None, tmp: Path, threads: int, label: str) -> dict[str, Any]:
-    """One run of one code in a fresh process; its result."""
+def run_worker(code: str, t_end: float | None, tmp: Path, threads: int, label: str,
+               module: str = "benchmarks.peers", extra=()) -> dict[str, Any]:
+    """One run of one code in a fresh process (the worker of ``module``, with ``extra`` arguments);
+    its result."""
     out = tmp / f"{code}-{label}"
     result = tmp / f"{code}-{label}.json"
-    cmd = [sys.executable, "-m", "benchmarks.peers", code, "--out", str(out), "--result", str(result)]
+    cmd = [sys.executable, "-m", module, code, *extra, "--out", str(out), "--result", str(result)]
     if t_end:
         cmd += ["--t-end", repr(t_end)]
     proc = subprocess.run(cmd, cwd=REPO_ROOT, env=_env(threads), capture_output=True, text=True,
@@ -337,7 +340,9 @@ def run(args) -> tuple[list[dict[str, Any]], list[str]]:
         a, b = py[0]["fronts"][f"{t:g}"], sl[0]["fronts"][f"{t:g}"]
         apart = f" (apart {abs(a - b) / settings['dx']:.1f} dx)" if a is not None and b is not None else ""
         notes.append(f"peers: surge front at t = {t:g} s: PySPH {_m(a)}, sphlab {_m(b)}{apart}")
-    return rows, notes
+    from . import peers3d
+    rows3d, notes3d = peers3d.run(args, run_worker)
+    return rows + rows3d, notes + notes3d
 
 
 def main(argv: list[str] | None = None) -> int:

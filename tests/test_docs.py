@@ -15,7 +15,7 @@ from sphlab.cases import builtin_cases
 from sphlab.cli import main
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-CASE_PAGES = {"plate": "plate.md", "tank": "tank.md", "dambreak": "dambreak.md"}
+CASE_PAGES = {"plate": "plate.md", "tank": "tank.md", "dambreak": "dambreak.md", "dambreak3d": "dambreak3d.md"}
 
 
 def shown_defaults(case: str, capsys) -> dict:

@@ -37,7 +37,8 @@ REFERENCE_SETTINGS: dict[str, dict[str, Any]] = {name: dict(CASES[name].referenc
 QUICK_SETTINGS: dict[str, dict[str, Any]] = {name: dict(CASES[name].quick_settings) for name in CASE_NAMES
                                              if CASES[name].quick_settings}
 QUICK_NOTE = ("quick validation: the tank runs to t = 1 s instead of 5 s (its pressure errors are "
-              "averaged over the last 0.5 s of the run); plate and dam break are unchanged")
+              "averaged over the last 0.5 s of the run), the 3D dam break to t = 0.6 s (the impact on P1, "
+              "H3 and H2 wetting, with that form's limits); plate and dam break are unchanged")
 
 __all__ = ["ACCEPTANCE", "CASE_NAMES", "Check", "QUICK_NOTE", "REFERENCE_SETTINGS", "check_run", "check_summary",
            "format_table", "validate"]

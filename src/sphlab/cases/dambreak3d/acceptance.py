@@ -34,6 +34,20 @@ def within(metric: str, limit: float, reference: str, unit: str = "", applies=fu
 
 MEASURED = "Kleefsman et al. (2005)"
 CRITERIA = [
+    # the default run, dx = 5 cm, 6 s (measured: NRMSE H1 0.112, H2 0.103, H3 0.145, H4 0.086, P1
+    # 0.158, P3 0.248; the P1 peak 2.6 times the measured one, 0.058 s late; H3 and H2 wet
+    # 0.056 and 0.037 s late; 1.8e-4 of the water thrown out of the tank)
+    within("nrmse_H1", 0.14, f"{MEASURED}, H1"),
+    within("nrmse_H2", 0.13, f"{MEASURED}, H2"),
+    within("nrmse_H3", 0.18, f"{MEASURED}, H3"),
+    within("nrmse_H4", 0.11, f"{MEASURED}, H4"),
+    within("nrmse_P1", 0.20, f"{MEASURED}, P1"),
+    within("nrmse_P3", 0.30, f"{MEASURED}, P3"),
+    within("p1_peak_rel_error", 2.0, "P1 peak 10.2 kPa (measured, 10 ms mean)"),
+    within("p1_peak_t_error", 0.08, "P1 peak at 0.418 s (measured, 10 ms mean)", "s"),
+    within("wet_t_H3_error", 0.08, "H3 wet at 0.194 s (measured)", "s"),
+    within("wet_t_H2_error", 0.06, "H2 wet at 0.358 s (measured)", "s"),
+    within("mass_lost", 1e-3, "0: no water leaves the tank"),
     # the quick form, up to 0.6 s
     within("wet_t_H3_error", 0.08, "H3 wet at 0.194 s (measured)", "s", quick),
     within("wet_t_H2_error", 0.08, "H2 wet at 0.358 s (measured)", "s", quick),
