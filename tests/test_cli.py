@@ -232,7 +232,7 @@ def test_cases_lists_the_builtin_cases(capsys):
     assert all(len(line.split()) > 1 for line in lines)  # each with a description
 
 
-@pytest.mark.parametrize("name", ["plate", "tank", "dambreak"])
+@pytest.mark.parametrize("name", ["plate", "tank", "dambreak", "dambreak3d"])
 def test_cases_show_prints_valid_toml(name, capsys):
     code, out, err = run_cli(["cases", "--show", name], capsys)
     assert code == 0 and err == ""
@@ -244,7 +244,8 @@ def test_cases_show_prints_valid_toml(name, capsys):
     flat = flatten(table)
     del flat["case"]
     assert flat == {key: param.default for key, param in builtin_cases()[name].schema.items()}
-    assert table["physics"]["kernel"] == "cubic_spline"  # the common default
+    # the common default; "auto" where the kernel depends on the dimension (cubic spline in 2D)
+    assert table["physics"]["kernel"] == ("auto" if name in ("tank", "dambreak3d") else "cubic_spline")
     assert table["neighbours"]["search"] == "grid"
     if name == "plate":
         assert table["geometry"]["np"] == 50 and table["boundary"]["virtual"] == "layered"

@@ -164,6 +164,7 @@ def test_the_coarse_form_writes_its_probes_figures_and_paraview_files(coarse_run
     assert {"heights.png", "pressures.png", "view3d.png"} <= plots
     mesh = meshio.read(read_pvd(run_dir / "export" / "snapshots.pvd")[0][1])  # t = 0: no water at the box
     assert mesh.points.shape[1] == 3
-    box = (mesh.points[:, 0] > 0.6635) & (mesh.points[:, 0] < 0.8245) & (mesh.points[:, 2] > 0)
+    x = mesh.points
+    box = (x[:, 0] > 0.6635) & (x[:, 0] < 0.8245) & (x[:, 1] > 0) & (x[:, 1] < 1) & (x[:, 2] > 0)  # not the side walls
     assert box.sum() == 3 * 8 * 3  # the box's particles: 3 x 8 x 3 cells at dx = 5 cm
     assert json.loads((run_dir / "summary.json").read_text())["metrics"]["mass_change"] == 0.0

@@ -174,9 +174,10 @@ def test_a_new_case_folder_and_one_registry_line_make_a_built_in_case(tmp_path):
         target.write_text(code, encoding="utf-8")
     registry = copy / "cases" / "__init__.py"
     source = registry.read_text(encoding="utf-8")
-    assert "(PLATE, TANK, DAMBREAK)" in source
+    assert "(PLATE, TANK, DAMBREAK, DAMBREAK3D)" in source
     source = source.replace("from .tank import CASE as TANK\n", "from .tank import CASE as TANK\nfrom .drop import CASE as DROP\n")
-    registry.write_text(source.replace("(PLATE, TANK, DAMBREAK)", "(PLATE, TANK, DAMBREAK, DROP)"), encoding="utf-8")
+    registry.write_text(source.replace("(PLATE, TANK, DAMBREAK, DAMBREAK3D)", "(PLATE, TANK, DAMBREAK, DAMBREAK3D, DROP)"),
+                        encoding="utf-8")
 
     env = dict(os.environ, PYTHONPATH=str(tmp_path / "src"))
     cli = [sys.executable, "-c", "import sys; from sphlab.cli import main; sys.exit(main(sys.argv[1:]))"]

@@ -238,8 +238,11 @@ class DamBreak3DCase(CaseDefinition):
         p = sim.particles
         params = sim.case.params
         x = p.x[p.kind == FLUID]
-        inside = ((x[:, 0] >= 0) & (x[:, 0] <= params["geometry.tank_length"]) & (x[:, 1] >= 0)
-                  & (x[:, 1] <= params["geometry.tank_width"]) & (x[:, 2] >= 0))
+        # in the tank: inside its walls' outer faces (a particle pressed a little into a wall layer
+        # at an impact is still in the tank; water thrown over the walls is not)
+        wall = params["boundary.layers"] * params["geometry.dx"]
+        inside = ((x[:, 0] >= -wall) & (x[:, 0] <= params["geometry.tank_length"] + wall) & (x[:, 1] >= -wall)
+                  & (x[:, 1] <= params["geometry.tank_width"] + wall) & (x[:, 2] >= -wall))
         start = sim.case_state.get("water_mass") or float(p.m[p.kind == FLUID].sum())
         metrics["mass_change"] = float(p.m[p.kind == FLUID][inside].sum()) / start - 1.0
         metrics["mass_lost"] = -metrics["mass_change"]  # what a limit checks: the water that left the tank
