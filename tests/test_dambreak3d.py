@@ -43,6 +43,7 @@ def test_nrmse_is_zero_on_the_measurement_and_grows_with_a_shift():
     expected = 0.1 * np.sqrt(np.mean(means ** 2)) / np.ptp(means)
     assert spheric2.nrmse("H2", t, 1.1 * y) == pytest.approx(expected, rel=1e-9)
     assert spheric2.nrmse("H2", t + 0.05, y) > spheric2.nrmse("H2", t + 0.01, y) > 0.0
+    assert spheric2.nrmse("H2", t, y, t_max=0.01) is None  # one window: no range to divide by
 
 
 def test_window_means_and_peak_on_a_known_signal():

@@ -205,3 +205,17 @@ def test_the_progress_text_shows_the_running_runs_simulated_time(tmp_path, capsy
     assert running_text(out, runs) == ""  # np-8 finished, np-10 not started
     (out / "runs" / "np-8" / "summary.json").unlink()  # as if it were still running
     assert running_text(out, runs) == "np-8: t = 0.01/0.01 s"
+
+
+def test_a_sweep_of_the_3d_dam_break_over_its_spacing(tmp_path, capsys):
+    """``sphlab sweep dambreak3d --vary geometry.dx=...`` on a real local cluster (two runs of 10 ms):
+    each run a row, the sensors' metrics columns; an NRMSE over one 10 ms window has no range to
+    divide by and is left empty, not written as inf."""
+    out = tmp_path / "sweep"
+    code, stdout, stderr = run_cli(["sweep", "dambreak3d", "--vary", "geometry.dx=0.06,0.08", "--set",
+                                    "time.t_end=0.01", "--set", "output.plots=false", "--set", "output.vtk=false",
+                                    "-o", out, "--workers", "2", "--quiet"], capsys)
+    assert code == 0, stderr
+    rows = rows_of(out)
+    assert sorted(rows) == ["dx-0.06", "dx-0.08"]
+    assert all(r["status"] == "ok" and r["nrmse_H2"] == "" and r["mass_lost"] == "0.0" for r in rows.values())

@@ -57,17 +57,20 @@ def window_means(t: np.ndarray, y: np.ndarray, t_max: float, width: float = WIND
         return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
 
 
-def nrmse(sensor: str, t: np.ndarray, y: np.ndarray, t_max: float = T_COMPARE) -> float:
+def nrmse(sensor: str, t: np.ndarray, y: np.ndarray, t_max: float = T_COMPARE) -> float | None:
     """The NRMSE of a simulated signal (t, y) against the measured one over 0 <= t <= t_max,
-    both as window means (see the module's docstring); NaN if no window holds both."""
+    both as window means (see the module's docstring); None where it is not defined (fewer than
+    two windows hold both signals, or the measured ones do not vary)."""
     t_m, y_m = measured(sensor)
     t_max = min(t_max, float(t_m[-1]), float(np.max(t)) + 1e-12)
     sim = window_means(t, y, t_max)
     exp = window_means(t_m, y_m, t_max)
     both = np.isfinite(sim) & np.isfinite(exp)
-    if not both.any():
-        return float("nan")
+    if np.count_nonzero(both) < 2:
+        return None
     span = float(np.max(exp[both]) - np.min(exp[both]))
+    if not span > 0.0:
+        return None
     return float(np.sqrt(np.mean((sim[both] - exp[both]) ** 2)) / span)
 
 

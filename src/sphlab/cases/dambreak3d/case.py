@@ -245,7 +245,7 @@ class DamBreak3DCase(CaseDefinition):
                   & (x[:, 1] <= params["geometry.tank_width"] + wall) & (x[:, 2] >= -wall))
         start = sim.case_state.get("water_mass") or float(p.m[p.kind == FLUID].sum())
         metrics["mass_change"] = float(p.m[p.kind == FLUID][inside].sum()) / start - 1.0
-        metrics["mass_lost"] = -metrics["mass_change"]  # what a limit checks: the water that left the tank
+        metrics["mass_lost"] = 0.0 - metrics["mass_change"]  # what a limit checks: the water that left the tank
         measured = spheric2.measured_summary(t_max)
         for key, value in measured.items():
             metrics[f"measured_{key}"] = value
