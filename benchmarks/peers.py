@@ -341,7 +341,10 @@ def run(args) -> tuple[list[dict[str, Any]], list[str]]:
         apart = f" (apart {abs(a - b) / settings['dx']:.1f} dx)" if a is not None and b is not None else ""
         notes.append(f"peers: surge front at t = {t:g} s: PySPH {_m(a)}, sphlab {_m(b)}{apart}")
     from . import peers3d
-    rows3d, notes3d = peers3d.run(args, run_worker)
+    try:
+        rows3d, notes3d = peers3d.run(args, run_worker)
+    except RuntimeError as exc:  # the 2D rows stand without the 3D part
+        rows3d, notes3d = [], [f"peers: WARNING 3D part failed: {exc}"]
     return rows + rows3d, notes + notes3d
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .common import log, make_row
+from .peers import DEFAULT_THREADS
 
 DX = 0.04  # m
 T_END = 0.1  # s of simulated time: the water has not reached the box yet; every particle moves
@@ -64,7 +65,7 @@ def run_pysph(dx: float, t_end: float, out: Path) -> dict[str, Any]:
 def run(args, run_worker) -> tuple[list[dict[str, Any]], list[str]]:
     """The section's 3D part; ``run_worker`` (:func:`benchmarks.peers.run_worker`) runs one worker
     in a fresh process."""
-    threads = args.threads or 2
+    threads = args.threads or DEFAULT_THREADS
     t_end = args.case_t_end or T_END
     extra = ["--dx", repr(DX)]
     runs: dict[str, list[dict[str, Any]]] = {"pysph": [], "sphlab": []}

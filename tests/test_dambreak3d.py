@@ -115,8 +115,8 @@ def test_the_case_is_built_as_specified():
     box = walls[(walls[:, 2] > 0) & (walls[:, 0] > 0) & (walls[:, 0] < 3.22) & (walls[:, 1] > 0) & (walls[:, 1] < 1)]
     assert box[:, 0].min() > 0.6635 and box[:, 0].max() < 0.8245 and box[:, 2].max() < 0.161
     assert 0.8245 - box[:, 0].max() == pytest.approx(0.5 * 0.161 / round(0.161 / 0.05), rel=1e-9)
-    assert [s[0] for s in info["sensors"][:4]] == [0.8245] * 4
-    assert [s[2] for s in info["sensors"][4:]] == [0.161] * 4
+    assert [s[0] for s in info["sensors"][:4]] == pytest.approx([0.8245] * 4, abs=1e-12)
+    assert [s[2] for s in info["sensors"][4:]] == pytest.approx([0.161] * 4, abs=1e-12)
     assert info["c0"] == pytest.approx(10 * np.sqrt(2 * 9.81 * 0.55))
 
 
@@ -131,10 +131,11 @@ def coarse_run(tmp_path_factory):
 
 def test_the_coarse_form_meets_its_limits_against_the_measurements(coarse_run):
     """The coarse form against MARIN's data, with the limits of ``acceptance.py`` for a run
-    shorter than 6 s (``sphlab validate dambreak3d --quick``): at dx = 5 cm, 11 particles over
-    the column's height, the front arrives late (measured: H3 wet 0.056 s, H2 0.037 s and the P1
-    peak 0.058 s after the experiment); each limit is 0.08 s, and the heights' NRMSE up to 0.6 s
-    (H2 0.10, H4 0.054 measured) must stay below 0.15 and 0.08. No water leaves the tank."""
+    shorter than 6 s (``sphlab validate dambreak3d --quick``). At dx = 5 cm, 11 particles over
+    the column's height, the front arrives late: H3 is wet 0.056 s, H2 0.037 s and the P1 peak
+    comes 0.058 s after the experiment's (measured); the limits are 0.08 s (H3, P1) and 0.06 s
+    (H2, as in the full run). The heights' NRMSE up to 0.6 s (H2 0.10, H4 0.054 measured) must
+    stay below 0.15 and 0.08. No water leaves the tank."""
     from sphlab.validate import check_run, format_table
     summary = coarse_run.summary
     assert summary["status"] == "ok"

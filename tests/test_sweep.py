@@ -209,8 +209,8 @@ def test_the_progress_text_shows_the_running_runs_simulated_time(tmp_path, capsy
 
 def test_a_sweep_of_the_3d_dam_break_over_its_spacing(tmp_path, capsys):
     """``sphlab sweep dambreak3d --vary geometry.dx=...`` on a real local cluster (two runs of 10 ms):
-    each run a row, the sensors' metrics columns; an NRMSE over one 10 ms window has no range to
-    divide by and is left empty, not written as inf."""
+    each run a row, the sensors' metrics columns; an NRMSE over a single 10 ms window is not
+    defined and is left empty, not written as inf."""
     out = tmp_path / "sweep"
     code, stdout, stderr = run_cli(["sweep", "dambreak3d", "--vary", "geometry.dx=0.06,0.08", "--set",
                                     "time.t_end=0.01", "--set", "output.plots=false", "--set", "output.vtk=false",

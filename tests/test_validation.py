@@ -47,7 +47,8 @@ def assert_accepted(result) -> None:
 
 PAPER_CASES = ("plate", "tank", "dambreak")
 """The cases validated here at full length; the 3D dam break's 6 s take minutes, so its quick
-form runs in tests/test_dambreak3d.py and its full run in benchmarks/ and docs/dambreak3d.md."""
+form runs in tests/test_dambreak3d.py, and its full run (``sphlab validate dambreak3d``) is
+measured in docs/dambreak3d.md."""
 
 
 @pytest.fixture(scope="module")

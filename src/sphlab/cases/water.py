@@ -29,7 +29,8 @@ FLUID_SCHEMA: dict[str, Param] = {
     "physics.gravity": Param(9.81, "Gravitational acceleration, downwards.", low=0.0, unit="m/s^2"),
     "physics.support_dx": Param("auto", 'Kernel support radius in units of dx; "auto": h = 1.2 dx (1.3 dx in the '
                                 'dam break) for the kernels of support 2h or 3h (cubic spline 2.4 dx, 21 neighbours on '
-                                'a square lattice; quintic spline 3.6 dx), 2.4 dx for Lucy\'s kernel (support h).',
+                                'a square lattice; quintic spline 3.6 dx), 2.4 dx for Lucy\'s kernel (support h); in 3D '
+                                'h = dx (quintic spline 3 dx) and 2 dx for the others.',
                                 kind="float_or_auto", low=1.0, high=6.0),
     "physics.artificial_viscosity.alpha": Param(0.05, "Monaghan artificial viscosity alpha (paper eq. 8).", low=0.0),
     "physics.artificial_viscosity.beta": Param(0.0, "Monaghan artificial viscosity beta (paper eq. 8).", low=0.0),
@@ -97,13 +98,13 @@ def support_dx(params: dict[str, Any], kernel, h_over_dx: float, dim: int = 2) -
     support 2h or more (the quintic spline at h = 0.8 dx, the same 2.4 dx support as the cubic,
     lets the tank's free surface lift off within 1 s; at h = 1.2 dx it holds), and a support of
     2 h_over_dx dx for Lucy's kernel (support h). In 3D, "auto" is h = dx (the quintic spline's
-    support 3 dx, as Morris, Fox & Zhu 1997 use it): the 3D tank holds still there, and less so
-    with a wider support (docs/tank.md)."""
+    support 3 dx, as Morris, Fox & Zhu 1997 use it; a support of 2 dx for the kernels of support
+    h or 2h): the 3D tank holds still there, and less so with a wider support (docs/tank.md)."""
     value = params["physics.support_dx"]
     if value != "auto":
         return float(value)
     if dim == 3:
-        return kernel.support
+        return max(kernel.support, 2.0)
     return h_over_dx * max(kernel.support, 2.0)
 
 

@@ -27,8 +27,8 @@ HEIGHTS = ("H1", "H2", "H3", "H4")
 PRESSURES = tuple(f"P{i}" for i in range(1, 9))
 SENSORS = HEIGHTS + PRESSURES
 WINDOW = 0.01
-"""s: the averaging window of every comparison (the issue's 10 ms; the P1 peak measured over it is
-10.1 kPa, against 11.24 kPa for the raw 1 kHz samples)."""
+"""s: the averaging window of every comparison (the measured P1 peak is 10.2 kPa as a moving mean
+over it, against 11.24 kPa for the raw 1 kHz samples)."""
 WET_HEIGHT = 0.01
 """m: a gauge is wet when it reads more than 1 cm (the dry gauges read 0.1-1 mm)."""
 T_COMPARE = 6.0

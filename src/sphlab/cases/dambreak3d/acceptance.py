@@ -34,9 +34,7 @@ def within(metric: str, limit: float, reference: str, unit: str = "", applies=fu
 
 MEASURED = "Kleefsman et al. (2005)"
 CRITERIA = [
-    # the default run, dx = 5 cm, 6 s (measured: NRMSE H1 0.112, H2 0.103, H3 0.145, H4 0.086, P1
-    # 0.158, P3 0.248; the P1 peak 2.6 times the measured one, 0.058 s late; H3 and H2 wet
-    # 0.056 and 0.037 s late; 1.8e-4 of the water thrown out of the tank)
+    # the default run, dx = 5 cm, 6 s (its values: the first row of docs/dambreak3d.md's table)
     within("nrmse_H1", 0.14, f"{MEASURED}, H1"),
     within("nrmse_H2", 0.13, f"{MEASURED}, H2"),
     within("nrmse_H3", 0.18, f"{MEASURED}, H3"),
@@ -50,7 +48,7 @@ CRITERIA = [
     within("mass_lost", 1e-3, "0: no water leaves the tank"),
     # the quick form, up to 0.6 s
     within("wet_t_H3_error", 0.08, "H3 wet at 0.194 s (measured)", "s", quick),
-    within("wet_t_H2_error", 0.08, "H2 wet at 0.358 s (measured)", "s", quick),
+    within("wet_t_H2_error", 0.06, "H2 wet at 0.358 s (measured)", "s", quick),
     within("p1_peak_t_error", 0.08, "P1 peak at 0.418 s (measured, 10 ms mean)", "s", quick),
     within("nrmse_H2", 0.15, f"{MEASURED}, H2 up to 0.6 s", "", quick),
     within("nrmse_H4", 0.08, f"{MEASURED}, H4 up to 0.6 s", "", quick),

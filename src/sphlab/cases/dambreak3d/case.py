@@ -19,8 +19,8 @@ volume.
 
 Gauges (:mod:`.sensors`): H1-H4 on vertical lines at y = 0.5 and x = ``probes.heights_x``;
 P1-P4 on the front face (z = 0.021, 0.061, 0.101, 0.141), P5-P8 on the top (x = 0.8035, 0.7635,
-0.7235, 0.6835), all on the box's centre line in y (SPHERIC Fig. 7; the sensors' offset of
-about 0.03 m from it is below a particle spacing here). Every 1 ms of simulated time into
+0.7235, 0.6835), all on the box's centre line in y (SPHERIC Fig. 7 puts them about 0.03 m to
+either side of it: less than a particle spacing at the default dx = 5 cm, about one at 3 cm). Every 1 ms of simulated time into
 ``probes/heights.csv`` and ``probes/pressures.csv``.
 """
 
@@ -153,9 +153,7 @@ class DamBreak3DCase(CaseDefinition):
 
         x_fluid, cell_volume = block_lattice((length - column_length, 0.0, 0.0), (column_length, width, column_height),
                                              dx)
-        _, sz = cells_of(column_height, dx)
-        surface = column_height
-        p_f = tait_hydrostatic_pressure(np.clip(surface - x_fluid[:, 2], 0, None), rho0=eos.rho0, g=g, B=eos.b,
+        p_f = tait_hydrostatic_pressure(np.clip(column_height - x_fluid[:, 2], 0, None), rho0=eos.rho0, g=g, B=eos.b,
                                         gamma=eos.gamma)
         rho_f = tait_density(p_f, rho0=eos.rho0, B=eos.b, gamma=eos.gamma)
         particles = Particles.create(x_fluid, FLUID, rho=rho_f, p=p_f, m=rho_f * cell_volume, T=20.0)
@@ -187,7 +185,7 @@ class DamBreak3DCase(CaseDefinition):
                    + [[box_x1 - d, y_mid, box_size[2]] for d in TOP_SENSOR_DX])
         info = {"dx": dx, "h": h, "h_over_dx": h / dx, "c0": eos.c0, "B": eos.b, "kernel": kernel.name,
                 "support_radius": kernel.radius(h), "v_expected": v_expected, "mach": v_expected / eos.c0,
-                "gauges": gauges, "sensors": sensors, "fluid_spacing_z": sz,
+                "gauges": gauges, "sensors": sensors,
                 "water_volume": float(len(x_fluid) * cell_volume)}
         return Case(self.name, params, particles, scheme, params["time.t_end"], params["time.dt"],
                     params["output.every"], (lower, upper), self, info)

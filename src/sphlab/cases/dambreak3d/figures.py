@@ -85,7 +85,7 @@ def view_figure(run_dir: Path) -> list[Path]:
     from ...post.plotting import plt, save_png
 
     run_dir = Path(run_dir)
-    params, summary = load_run(run_dir)
+    params, _ = load_run(run_dir)
     snaps, times = snapshot_times(run_dir)
     if not len(times):
         return []
