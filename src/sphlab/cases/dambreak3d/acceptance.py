@@ -8,9 +8,9 @@ margin for another machine's last bits:
 * the quick form (up to t = 0.6 s: the impact on P1 and the wetting of H3 and H2), which CI
   runs: ``sphlab validate dambreak3d --quick``.
 
-At dx = 5 cm the column's height holds 11 particles: the front arrives 0.04-0.06 s late and the
-impact on P1 is a few times too strong; the limits say so, the finer resolutions of the docs'
-convergence table show how it closes."""
+At dx = 5 cm the column's height holds 11 particles: where the coarse run is far from the
+measurement (the front's arrival, the impact on P1) its limits are wide and say so; the docs'
+convergence table gives the finer resolutions."""
 
 from ..base import Criterion, constant
 

@@ -20,8 +20,8 @@ volume.
 Gauges (:mod:`.sensors`): H1-H4 on vertical lines at y = 0.5 and x = ``probes.heights_x``;
 P1-P4 on the front face (z = 0.021, 0.061, 0.101, 0.141), P5-P8 on the top (x = 0.8035, 0.7635,
 0.7235, 0.6835), all on the box's centre line in y (SPHERIC Fig. 7 puts them about 0.03 m to
-either side of it: less than a particle spacing at the default dx = 5 cm, about one at 3 cm). Every 1 ms of simulated time into
-``probes/heights.csv`` and ``probes/pressures.csv``.
+either side of it: less than a particle spacing at the default dx = 5 cm, about one at 3 cm).
+Every 1 ms of simulated time into ``probes/heights.csv`` and ``probes/pressures.csv``.
 """
 
 from __future__ import annotations
