@@ -58,7 +58,8 @@ def _configure() -> None:
             numba.config.CACHE_DIR = str(CACHE_DIR)
         except OSError:  # read-only home: compile in memory every run
             pass
-    # OpenMP costs ~2 us per parallel region against ~200 us for the workqueue layer.
+    # OpenMP first: a run makes many short parallel regions, and OpenMP's cost far less than the
+    # workqueue layer's
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
 
@@ -144,13 +145,14 @@ def call_with_literals(dispatcher, literal_positions: tuple[int, ...], *args):
     """Call ``dispatcher(*args)`` where the arguments at ``literal_positions`` are compiled as
     constants (``numba.literally``), without paying for the literal dispatch on every call.
 
-    Numba resolves a ``literally`` argument by failing a first typing pass and retrying, about
-    0.1 s per call even when the compiled version is cached. The compiled entry point of the
-    matching signature is looked up once per argument-type signature and then called directly.
-    Typing the arguments costs too (about 3 ms for a time loop's 28 arguments, tuples of arrays
-    among them): a call with the very same array and tuple objects as the dispatcher's previous
-    call (held in :data:`_LAST_CALL`, so their ids cannot be reused) and scalars of the same
-    types skips it. The entry point is the cache file's code (:func:`_from_cache_file`).
+    Numba resolves a ``literally`` argument by failing a first typing pass and retrying, on every
+    call, even when the compiled version is cached. The compiled entry point of the matching
+    signature is looked up once per argument-type signature and then called directly. Typing the
+    arguments costs too (a time loop takes many, tuples of arrays among them): a call with the
+    very same array and tuple objects as the dispatcher's previous call (held in
+    :data:`_LAST_CALL`, so their ids cannot be reused) and scalars of the same types skips it.
+    The entry point is the cache file's code (:func:`_from_cache_file`). (What the two cost:
+    docs/time_stepping.md.)
     """
     if numba.config.DISABLE_JIT:  # plain Python
         return dispatcher(*args)
@@ -226,9 +228,9 @@ def _from_cache_file(dispatcher, sig: tuple):
 
 
 SERIAL_BELOW = 1000
-"""Particle count below which the loops run on one thread: a parallel region costs a few
-microseconds, and with fewer particles a second thread saves less than that (and waiting for a
-busy core costs far more)."""
+"""Particle count below which the loops run on one thread: a parallel region has a fixed cost,
+and with fewer particles a second thread saves less than that (and waiting for a busy core costs
+far more)."""
 
 
 def threads_for(n: int, serial_below: int = SERIAL_BELOW) -> int:
@@ -241,7 +243,7 @@ class ThreadChooser:
     """The thread count of a run's compiled calls, chosen by timing them.
 
     Two threads pay only when both cores are free: when another process holds a core, every
-    barrier of a parallel loop waits for the descheduled thread, and a step can take ten times
+    barrier of a parallel loop waits for the descheduled thread, and a step can take many times
     longer than on one thread. Results do not depend on the thread count (the loops are in gather
     form), so the chooser may switch freely: it times a few calls with each count, keeps the
     faster (time per step), and tries the other one again every ``RETRY`` calls, so that a run

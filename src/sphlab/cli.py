@@ -333,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="the paper's results beside sphlab's, in one HTML report")
     p.add_argument("-o", "--output", metavar="DIR", help="folder (default runs/reproduce-<timestamp>)")
-    p.add_argument("--quick", action="store_true", help="coarse resolutions and short times (minutes)")
+    p.add_argument("--quick", action="store_true", help="coarse resolutions and short times, stated in the report")
     p.add_argument("--only", action="append", choices=("plate", "tank", "dambreak"), metavar="SECTION",
                    help="run only this section (plate, tank or dambreak; repeatable); default all")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -417,9 +417,9 @@ def console() -> None:
     """The ``sphlab`` command: :func:`main`, then out without Python's last garbage collection.
 
     At exit Python collects every object once more, and a run leaves many: Numba's typing and
-    compiled-code objects. That collection took 0.3 s after a 4 s dam-break run, and nothing
-    needs it: by then every file of the run is written and closed. ``gc.freeze()`` moves the
-    objects out of its reach (the collection at exit skips frozen objects)."""
+    compiled-code objects. That collection walks them all, and nothing needs it: by then every
+    file of the run is written and closed. ``gc.freeze()`` moves the objects out of its reach
+    (the collection at exit skips frozen objects)."""
     import gc
     code = main()
     gc.freeze()

@@ -1,6 +1,6 @@
 """Particles: the state of a run as a structure of arrays (SI units).
 
-Positions and velocities are ``(N, dim)`` arrays (2D today; nothing here assumes dim == 2).
+Positions and velocities are ``(N, dim)`` arrays, ``dim`` 2 or 3.
 ``kind`` says what a particle is:
 
 * ``FLUID`` (0): moves, carries the conservation laws;

@@ -11,8 +11,8 @@
   (x_exp - x) / x_exp * 100; printed, and on the page.
 
 ``quick=True`` uses coarse resolutions and short times (stated in the report, see
-:data:`QUICK`), a few minutes in all; ``sections`` runs a part, ``overrides`` sets case keys in
-every tank and dam-break run. Output: ``OUT/reproduce.html`` (self-contained),
+:data:`QUICK`); ``sections`` runs a part, ``overrides`` sets case keys in every tank and
+dam-break run. Output: ``OUT/reproduce.html`` (self-contained),
 ``OUT/reproduce.json`` (every number in it) and the run folders below ``OUT``.
 """
 

@@ -5,13 +5,13 @@ their own for the hooks' work (:class:`HooksProcesses`).
 The compiled time loop releases Python's lock (``nogil``), so this thread runs on another core
 while the solver steps. Once the run's first compiled call has loaded the kernels
 (:meth:`BackgroundOutputs.start`), it runs the hooks' start (the layer above loads the plotting
-library there: a few tenths of a second at the end otherwise), writes each snapshot (a copy of
-the state, taken on the run's thread), then hands it to the hooks (:class:`OutputHooks`: the
+library there, so that the end of the run does not wait for it), writes each snapshot (a copy
+of the state, taken on the run's thread), then hands it to the hooks (:class:`OutputHooks`: the
 ParaView file, the snapshot's frame of the animation). A snapshot's write is mostly waiting for
-the disk (its two fsyncs), which the solver no longer waits for. Jobs run in order; after a failed
-snapshot no later one is written, and the run's thread raises the failure (with the file's name)
-at its next snapshot, checkpoint or the end. The run waits for every job before its final figures
-and report, so that every file is complete when the run returns.
+the disk (its two fsyncs), which the solver then does not wait for. Jobs run in order; after a
+failed snapshot no later one is written, and the run's thread raises the failure (with the
+file's name) at its next snapshot, checkpoint or the end. The run waits for every job before its
+final figures and report, so that every file is complete when the run returns.
 
 The hooks' own work (ParaView files, frames, figures, report: Python and Matplotlib) runs in
 forked child processes where it can (:func:`hooks_for_run`): on the output thread it would take
@@ -121,8 +121,8 @@ class HooksProcess:
             self.pid = os.fork()
         if self.pid == 0:  # the child: the hooks, then out without the parent's exit handlers
             code = 1
-            # the objects the child inherits (Numba's, many) out of its garbage collections: they
-            # were walked once per full collection and their pages copied (about 0.1 s of CPU)
+            # the objects the child inherits (Numba's, many) out of its garbage collections: each
+            # full collection would walk them and copy their pages
             gc.freeze()
             try:
                 for conn in others:
@@ -146,8 +146,8 @@ class HooksProcess:
     def on_snapshot(self, path: Path, index: int, t: float) -> None:
         """The snapshot's file, not its arrays: the child reads them from it where it wants them.
         A message of a few hundred bytes never fills the pipe, so the output thread's next snapshot
-        never waits for the child (niced, it may get no core until the solver ends: the dam
-        break's arrays, 150 kB a snapshot, filled it and held the snapshots' writes up by 0.9 s)."""
+        never waits for the child (niced, it may get no core until the solver ends, and a pipe
+        full of arrays would hold the snapshots' writes up)."""
         self._send(("snapshot", path, index, t))
 
     def begin_after_run(self, run_dir: Path) -> None:
@@ -387,8 +387,8 @@ class BackgroundOutputs:
 
     def start(self) -> None:
         """Let the jobs run. Until then they wait: the run's first compiled call loads the
-        compiled kernels and Numba's registries (about 0.6 s on the dam break), and the plotting
-        import beside it slowed that to 1.6 s (both import modules under Python's lock)."""
+        compiled kernels and Numba's registries, and the plotting import beside it would slow that
+        load down (both import modules under Python's lock)."""
         self._go.set()
 
     def _after_start(self, job: Callable, *args) -> None:

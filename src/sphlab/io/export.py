@@ -189,10 +189,10 @@ def _vtk_point_data(data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 VTK_COMPRESSIONS = {"none": None, "zlib": "zlib"}
 """The ParaView files' compression (the case key ``output.vtk_compression``) -> meshio's. Their
-arrays are binary either way (base64 in the XML). Measured on a dam-break snapshot of 2,290
-particles: 1.6 ms and 412 kB a file uncompressed, 9.0 ms and 137 kB with zlib (meshio compresses
-at zlib's level 6: 6.3 of the 9 ms). Uncompressed is the default: the files of a run are written
-beside the solver, mostly once it has ended, so their time is the user's wait."""
+arrays are binary either way (base64 in the XML); zlib (meshio's level 6) makes the files smaller
+and several times slower to write. Uncompressed is the default: the files of a run are written
+beside the solver, mostly once it has ended, so their time is the user's wait. (The sizes and
+times: docs/time_stepping.md.)"""
 
 
 def vtk_compression(run_dir: str | os.PathLike) -> str:

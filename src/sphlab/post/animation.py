@@ -78,9 +78,8 @@ class FrameRecorder:
     The axes, walls, colour bar and the title's place are drawn once, by Matplotlib, with the
     first frame. Each frame is then painted straight from the arrays into a copy of those pixels
     (:class:`FramePainter`: a disc of one particle spacing per fluid particle, coloured through
-    the colour map's table, and the title's text), about 1 ms a frame instead of the 15-20 ms
-    of Matplotlib's scatter and text drawing. Uses its own figure (no pyplot state), so it can
-    draw on any one thread.
+    the colour map's table, and the title's text), far faster than Matplotlib's scatter and text
+    drawing. Uses its own figure (no pyplot state), so it can draw on any one thread.
     """
 
     def __init__(self, params: dict, summary: dict, field: str, limits: tuple[float, float], dpi: int = 72,
@@ -166,8 +165,8 @@ PANEL_CACHE = "panels"
 (:func:`sphlab._cache.cache_root`, beside the compiled kernels): :func:`cached_panel`."""
 
 PANELS_KEPT = 64
-"""Backgrounds the cache keeps at most (those used last; one of the dam break's fields figure is
-0.8 MB): each run of other settings adds its own."""
+"""Backgrounds the cache keeps at most (those used last): each run of other settings adds its own,
+and a background is a picture's pixels, uncompressed."""
 
 
 def _panel_key(params: dict, summary: dict, fields: dict, field: str, limits, dpi: int, title: str,
@@ -217,10 +216,10 @@ def cached_panel(params: dict, summary: dict, fields: dict, field: str, limits: 
                  dpi: int, title: str, width: float = 7.0) -> "FramePainter":
     """The painter of :func:`particle_panel`, its background drawn by Matplotlib once for all runs:
     a background found in the cache folder (:data:`PANEL_CACHE`, under a hash of everything it is
-    drawn from: :func:`_panel_key`) is read from there (a few milliseconds), else drawn and saved
-    there. Its frames are the same pixels either way. On the default dam break this spares the
-    fields figure two backgrounds (0.1-0.15 s of CPU each at 120 dpi) and the animation one, at the
-    end of each run after the first. A cache that cannot be read or written is drawn around."""
+    drawn from: :func:`_panel_key`) is read from there, far faster than drawn, else drawn and
+    saved there. Its frames are the same pixels either way. On the default dam break this spares
+    the fields figure two backgrounds and the animation one, at the end of each run after the
+    first. A cache that cannot be read or written is drawn around."""
     from .._cache import cache_root
     try:
         key = _panel_key(params, summary, fields, field, limits, dpi, title, width)
@@ -274,8 +273,8 @@ PANEL_BAR_PAD, PANEL_BAR_WIDTH, PANEL_BAR_ROOM = 0.14, 0.14, 0.95
 
 def fixed_panel_axes(fig, width: float, height: float, aspect: float):
     """The axes of a particle panel (``aspect``: the frame's height over its width, drawn at
-    equal scales) and of its colour bar, placed at fixed margins instead of by Matplotlib's
-    constrained layout: a panel at 120 dpi in 0.09 s instead of 0.20 s."""
+    equal scales) and of its colour bar, placed at fixed margins: Matplotlib's constrained layout
+    would cost more than the rest of the panel's drawing."""
     room_w = width - PANEL_LEFT - PANEL_BAR_PAD - PANEL_BAR_WIDTH - PANEL_BAR_ROOM
     room_h = height - PANEL_BOTTOM - PANEL_TOP
     w = max(min(room_w, room_h / max(aspect, 1e-30)), 0.1)

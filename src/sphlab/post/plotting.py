@@ -52,7 +52,7 @@ FIELD_LABELS = {
 def save_png(fig, path: Path, dpi: int = DPI) -> Path:
     """Write the figure as PNG. Every figure here is laid out already (constrained layout, or
     fixed margins), so no ``bbox_inches="tight"`` (which draws the figure a second time); zlib
-    level 1 (the dam break's fields figure: 14 % larger, 0.2 s less of its 1.3 s)."""
+    level 1 (a slightly larger file, faster to write than at the default level)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png", pil_kwargs={"compress_level": 1})

@@ -51,16 +51,16 @@ def conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weight
     offsets ``b - a = run_offsets[r, k]`` with the same weights ``run_weights[r, k]``,
     ``k < runs[r, 2]`` (the inside of a lattice stored row by row, where k_ab depends on the
     offset alone): their sums are taken for the whole run at once, one offset after the other,
-    reading ``T`` contiguously (vectorised; the plate at np = 90, one thread: a step 150-260 us
-    -> 75-90 us, this sum 57 us, against one row's gather after the other). The other particles
-    (``rows``: near the walls) are gathered through the padded tables ``neighbours``/``weights``:
-    row i lists particle rows[i]'s neighbours and k_ab, padded to the table's width with a itself
-    and k = 0 (terms of +0.0: the sum and its bits are those of the neighbours alone)."""
+    reading ``T`` contiguously (vectorised, unlike a gather of one row after the other). The other
+    particles (``rows``: near the walls) are gathered through the padded tables
+    ``neighbours``/``weights``: row i lists particle rows[i]'s neighbours and k_ab, padded to the
+    table's width with a itself and k = 0 (terms of +0.0: the sum and its bits are those of the
+    neighbours alone)."""
     for r in prange(runs.shape[0]):
         a0 = runs[r, 0]
         a1 = runs[r, 1]
         # slices indexed from 0: no negative-index wrap-around test per element, so the loops
-        # vectorise (indexing T[a + off] directly runs 4x slower)
+        # vectorise (indexing T[a + off] directly does not)
         rate_a = rate[a0:a1]
         t_a = T[a0:a1]
         for i in range(a1 - a0):
@@ -85,10 +85,10 @@ MIN_RUN = 8
 """Shortest run of particles with the same neighbour offsets summed as a run (shorter ones are
 gathered row by row; a run's set-up costs about what a few rows do)."""
 HEAT_SERIAL_BELOW = 20_000
-"""Real particles below which the heat loops run on one thread (three short parallel loops a
-step): the plate at np = 90 (8,100) stepped to steady state in 1.29-1.43 s on one thread and
-1.60-1.70 s on two; at np = 250 (62,500) a step took 290-305 us on two, 415-424 us on one.
-Above it the run's calls are timed with both counts (:class:`~sphlab._jit.ThreadChooser`)."""
+"""Real particles below which the heat loops run on one thread: a step is three short parallel
+loops, and on a plate of the paper's sizes a second thread costs more than it saves (the times:
+docs/time_stepping.md). Above it the run's calls are timed with both counts
+(:class:`~sphlab._jit.ThreadChooser`)."""
 RUN_WEIGHT_RTOL = 1e-12
 """How far a run particle's own k_ab may lie from the run's (its first particle's), relative to
 the largest |k_ab|, for the run to be summed with one weight per offset. On a lattice the weights

@@ -42,8 +42,7 @@ def fields_figure(run_dir: Path) -> list[Path]:
     # one colour scale per column, so that the rows compare, and known before the run (the same for
     # every run of a column: runs compare too): each panel is painted from the arrays into a
     # background Matplotlib draws once per column, at fixed margins, and which the cache keeps for
-    # the next run (post.animation.cached_panel): 0.06 s of CPU for the figure, 0.3 s with the two
-    # backgrounds drawn, 1.1-1.3 s for six panels of Matplotlib scatters
+    # the next run (post.animation.cached_panel): six Matplotlib scatters cost many times more
     columns = [("p", "pressure", pressure_scale(params, info)),
                ("speed", "speed", speed_scale(params, info, "speed") or (0.0, 1.0))]
     first = rows[0][2]
@@ -76,7 +75,7 @@ def front_height_figure(run_dir: Path) -> list[Path]:
     front = read_probe(run_dir / "probes" / "front.csv")
     height = read_probe(run_dir / "probes" / "height.csv")
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
-    # fixed margins (two line plots, labels of known length): 0.09 s less than constrained layout
+    # fixed margins (two line plots, labels of known length): no constrained layout to compute
     fig.subplots_adjust(left=0.06, right=0.99, bottom=0.11, top=0.86, wspace=0.18)
     T_data, Z_data = martin_moyce.surge_front(n2_data)
     axes[0].plot(T_data, Z_data, "ko", mfc="none", label=f"Martin & Moyce (1952), n² = {n2_data}")

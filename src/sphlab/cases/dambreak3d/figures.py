@@ -4,7 +4,7 @@ t = 0.4, 1, 2 and 4 s.
 
 The 3D view is a Matplotlib ``mplot3d`` scatter of the fluid particles coloured by speed, with
 the tank and the box drawn as edges. Matplotlib is already the project's figure library; PyVista
-would draw a shaded free surface, but it brings VTK (a wheel of about 100 MB) and needs an
+would draw a shaded free surface, but it brings VTK (a large wheel) and needs an
 off-screen OpenGL on a fresh machine, for a picture that the particles already show.
 """
 
