@@ -172,11 +172,13 @@ class WeaklyCompressible(Scheme):
         threads = self.threads.pick()
         numba.set_num_threads(threads)
         tick = time.perf_counter()
-        steps, t_new, dt_last, dt_min, self.pairs, builds = call_with_literals(
+        steps, t_new, dt_last, dt_min, self.pairs, builds, swapped = call_with_literals(
             advance_fluid, LITERALS, self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
             particles.dim, self.params, self.state, self.state2, self.work, self.planes,
             Span(t, t_stop, max_steps, self.dt_fixed, self.rates_ready, False), self.x_build, self.pairs)
         self.list_builds += int(builds)
+        if swapped:  # the call's sorted state ended in the other buffer: the next call continues from it
+            self.state, self.state2 = self.state2, self.state
         if self.threads.calls > 1:  # the first call loads (or compiles) the kernels
             self.threads.record(threads, time.perf_counter() - tick, steps)
         if steps:

@@ -71,6 +71,7 @@ def sort_by_cell(x, kind, index, grid, adami, w, dim):
     are skipped). Returns the two list lengths, the window's width in cells and its cells per
     layer of constant z."""
     n = x.shape[0]
+    w.kept[0] = 0  # the state of the latest time loop is sorted over (kept_state)
     gc = w.grid_cell
     grid_cells(x, grid.origin, grid.cell_size, grid.nx, grid.ny, grid.nz, gc, dim)
     i0, wnx, j0, wny, k0, wnz = fluid_window(kind, gc, grid, dim)

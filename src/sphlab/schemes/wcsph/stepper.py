@@ -17,10 +17,10 @@ from ...boundaries import reflect_off_planes
 from ...integrators import (EULER, PREDICTOR_CORRECTOR, SYMPLECTIC_EULER, forward_euler_step, midpoint_corrector,
                             midpoint_predictor, stable_step, symplectic_euler_step)
 from ...particles import FLUID, WALL
-from .pairs import build_pairs, near_buffer, ready_to_evaluate, sort_as_built
+from .pairs import build_pairs, kept_state, near_buffer, ready_to_evaluate, sort_as_built
 from .params import TERM_LENNARD_JONES
 from .passes import evaluate, fluid_moments_pass, free_surface_of
-from .sort import sort_particles_into, store
+from .sort import refresh_state, sort_particles_into, store
 
 
 @jit()
@@ -60,21 +60,31 @@ def advance_fluid(own, grid, kernel, terms, dim, prm, s, s2, w, planes, span, x_
     dt_min = np.inf
     if span.moments_only:
         free_surface_now(own, s, w, grid, kernel, prm, planes, dim)
-        return steps, t, dt, dt_min, pairs, builds
+        return steps, t, dt, dt_min, pairs, builds, False
     skip_kind = WALL if (terms & TERM_LENNARD_JONES) != 0 else -1  # (their force is not summed over the lists)
-    n_fluid, n_wall, nx, nxy, pairs = sort_as_built(own, s, w, grid, prm, x_build, skip_kind, pairs, dim)
-    builds = 1
+    if kept_state(own, s, w, x_build, dim):  # the state the latest call left, sorted and listed
+        n_fluid, n_wall, nx, nxy = w.kept[1], w.kept[2], w.kept[3], w.kept[4]
+        # what the sort would do on the way: the equation of state and the provisional wall state
+        # (a call that takes no step then stores what it stores after a sort)
+        refresh_state(s.rho, s.p, s.m, s.kind, w.p_rho2, w.volume, prm,
+                      prm.zero_negative_pressure != 0 and prm.fluid_pass == 0)
+    else:
+        n_fluid, n_wall, nx, nxy, pairs = sort_as_built(own, s, w, grid, prm, x_build, skip_kind, pairs, dim)
+        builds = 1
+    swapped = False  # s is the other buffer of the two at the end
     integrator = prm.integrator
     if integrator == PREDICTOR_CORRECTOR and not span.rates_ready and steps < max_steps and t_stop - t > 1e-12:
         s, s2, n_fluid, n_wall, nx, nxy, pairs, built = ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs,
                                                                           n_fluid, n_wall, nx, nxy, dim)
         builds += built
+        swapped ^= built == 1
         evaluate(s, w, n_fluid, n_wall, nx, nxy, kernel, terms, prm, planes, pairs, dim)  # rates at the initial state
     while steps < max_steps and t_stop - t > 1e-12:
         if integrator != PREDICTOR_CORRECTOR:  # the rates of the state at the start of the step
             s, s2, n_fluid, n_wall, nx, nxy, pairs, built = ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs,
                                                                               n_fluid, n_wall, nx, nxy, dim)
             builds += built
+            swapped ^= built == 1
             evaluate(s, w, n_fluid, n_wall, nx, nxy, kernel, terms, prm, planes, pairs, dim)
         if span.dt_fixed <= 0.0:
             dt = stable_step(s.v, s.acc, s.kind, prm, prm.mu, dim)
@@ -91,6 +101,7 @@ def advance_fluid(own, grid, kernel, terms, dim, prm, s, s2, w, planes, span, x_
             s, s2, n_fluid, n_wall, nx, nxy, pairs, built = ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs,
                                                                               n_fluid, n_wall, nx, nxy, dim)
             builds += built
+            swapped ^= built == 1
             evaluate(s, w, n_fluid, n_wall, nx, nxy, kernel, terms, prm, planes, pairs, dim)
             midpoint_corrector(s, w.fluid_list, n_fluid, dt, dim)
         if planes.shape[0] > 0:
@@ -98,7 +109,12 @@ def advance_fluid(own, grid, kernel, terms, dim, prm, s, s2, w, planes, span, x_
         steps += 1
         t += dt  # the same sequence of additions however the steps are split between calls
     store(s, w, own, prm, x_build)
-    return steps, t, dt, dt_min, pairs, builds
+    w.kept[0] = 1  # (kept_state)
+    w.kept[1] = n_fluid
+    w.kept[2] = n_wall
+    w.kept[3] = nx
+    w.kept[4] = nxy
+    return steps, t, dt, dt_min, pairs, builds, swapped
 
 
 @jit()
