@@ -152,9 +152,10 @@ def test_every_name_of_the_code_tour_exists():
     assert present - shown == set()
 
 
-def test_a_new_case_folder_and_one_registry_line_make_a_built_in_case(tmp_path):
+def test_a_new_case_folder_and_two_registry_lines_make_a_built_in_case(tmp_path):
     """The folder of docs/custom_cases.md ("A new built-in case"), written into a copy of the
-    package with the one registry line the page names, is a built-in case: ``sphlab cases``
+    package with the two registry lines the page names (its definition in ``cases/__init__.py``,
+    its figures in ``catalogue.py``), is a built-in case: ``sphlab cases``
     lists it and ``sphlab run drop`` (shortened) runs it with its figures and a report that
     shows its acceptance check. Nothing else of the package is edited."""
     import shutil
@@ -178,6 +179,13 @@ def test_a_new_case_folder_and_one_registry_line_make_a_built_in_case(tmp_path):
     source = source.replace("from .tank import CASE as TANK\n", "from .tank import CASE as TANK\nfrom .drop import CASE as DROP\n")
     registry.write_text(source.replace("(PLATE, TANK, DAMBREAK, DAMBREAK3D)", "(PLATE, TANK, DAMBREAK, DAMBREAK3D, DROP)"),
                         encoding="utf-8")
+    catalogue = copy / "catalogue.py"
+    source = catalogue.read_text(encoding="utf-8")
+    assert '("dambreak3d", dambreak3d_figures)' in source
+    source = source.replace("from .cases.tank import figures as tank_figures\n",
+                            "from .cases.tank import figures as tank_figures\nfrom .cases.drop import figures as drop_figures\n")
+    catalogue.write_text(source.replace('("dambreak3d", dambreak3d_figures)',
+                                        '("dambreak3d", dambreak3d_figures), ("drop", drop_figures)'), encoding="utf-8")
 
     env = dict(os.environ, PYTHONPATH=str(tmp_path / "src"))
     cli = [sys.executable, "-c", "import sys; from sphlab.cli import main; sys.exit(main(sys.argv[1:]))"]

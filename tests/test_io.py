@@ -375,7 +375,7 @@ def test_the_hooks_run_in_a_process_of_their_own_and_make_the_same_files(tmp_pat
     import os
 
     from sphlab.io import background
-    from sphlab.post.outputs import CaseOutputs
+    from sphlab.case_outputs import CaseOutputs
     seen = tmp_path / "seen.txt"
     real = CaseOutputs.on_snapshot
 
@@ -414,7 +414,7 @@ def test_a_failure_in_the_hooks_process_is_the_runs_one_line_error(tmp_path, mon
     import os
 
     import sphlab.io.export
-    from sphlab.post.outputs import CaseOutputs
+    from sphlab.case_outputs import CaseOutputs
     from sphlab.simulation.errors import WriteError
 
     def full(*args, **kwargs):
@@ -510,7 +510,9 @@ def test_a_figure_that_fails_beside_the_others_is_the_runs_one_line_error(tmp_pa
 
     parts = figures.PRESENTATION.figure_parts
     assert parts == (figures.fields_figure, figures.front_height_figure)
-    monkeypatch.setattr(figures, "PRESENTATION", dataclasses.replace(figures.PRESENTATION, figure_parts=(parts[0], full)))
+    from sphlab import registry
+    monkeypatch.setitem(registry.PRESENTATIONS, "dambreak",
+                        dataclasses.replace(figures.PRESENTATION, figure_parts=(parts[0], full)))
     with pytest.raises(WriteError, match=r"cannot write \S*plots: no space left on device \(disk full\)"):
         sphlab.run(sphlab.load_case("dambreak", overrides=TINY_DAMBREAK), out=tmp_path / "full")
     assert (tmp_path / "full" / "plots" / "fields.png").is_file()
@@ -518,12 +520,13 @@ def test_a_figure_that_fails_beside_the_others_is_the_runs_one_line_error(tmp_pa
 
 
 def test_the_result_is_given_before_the_outputs_are_made(tmp_path):
-    """``Simulation.on_result`` is called once the summary is written and before the outputs'
-    end of run (figures, animation, report), so that a command can show the result at once; a
-    failure of the callback does not stop the outputs. Fails when it is called after the
-    outputs, or not at all, or when its failure drops them."""
+    """A callback ``AtEnd`` (how ``on_result`` of :func:`sphlab.run` reaches the run) is called
+    once the summary is written and before the outputs' end of run (figures, animation, report),
+    so that a command can show the result at once; a failure of the callback does not stop the
+    outputs. Fails when it is called after the outputs, or not at all, or when its failure drops
+    them."""
     from sphlab.io.background import OutputHooks
-    from sphlab.simulation import Simulation
+    from sphlab.simulation import AtEnd, Simulation
 
     order = []
 
@@ -534,21 +537,21 @@ def test_the_result_is_given_before_the_outputs_are_made(tmp_path):
     case = sphlab.load_case("plate", overrides={"geometry.np": 8, "time.t_end": 0.001, "time.dt": 1e-5,
                                                 "output.plots": False})
     sim = Simulation(case, tmp_path / "run", progress=False, outputs=Recording())
-    sim.on_result = lambda result: order.append(("result", result.summary["status"], result.run_dir))
+    sim.add_callback("show", lambda s: order.append(("result", s.result().summary["status"], s.run_dir)), AtEnd())
     sim.run()
     assert order == [("result", "ok", tmp_path / "run"), ("outputs", True)]
 
     # a failure to show the result (e.g. a full disk under stdout) is a warning: the outputs are still made
-    def failing(result):
+    def failing(sim):
         raise OSError(28, "No space left on device")
 
     order.clear()
     lines: list[str] = []
     sim = Simulation(case, tmp_path / "again", progress=False, log=lines.append, outputs=Recording())
-    sim.on_result = failing
+    sim.add_callback("show", failing, AtEnd())
     assert sim.run().summary["status"] == "ok"
     assert order == [("outputs", True)]
-    assert any(line.startswith("warning: the result could not be shown: OSError") for line in lines), lines
+    assert any(line.startswith("warning: callback 'show' at the end of the run failed: OSError") for line in lines), lines
 
 
 class _UnpicklableError(Exception):

@@ -1,9 +1,10 @@
 """The package's layers: no import cycles, and nothing below the time loop reaches up.
 
-From the bottom: kernels, neighbours, physics and the compiled schemes; the cases' set-up
-(``cases/<name>/case.py``) and the references; the run-folder files (``io``); the time loop
-(``simulation``); post-processing (``post``, and each case's ``figures.py``); the runner, the
-applications (validate, study, reproduce) and the command line on top. Imports are read from the
+From the bottom: the registry of cases, kernels, neighbours, physics and the compiled schemes;
+the cases' set-up (``cases/<name>/case.py``) and the references; the run-folder files (``io``);
+the time loop (``simulation``); post-processing (``post``, and each case's ``figures.py``), which
+finds a case through the registry only; the glue of a run (``case_outputs``, ``catalogue``), the
+runner, the applications (validate, study, reproduce) and the command line on top. Imports are read from the
 source (every ``import`` statement, also those inside functions), so a lazy import that closes a
 cycle is caught as well.
 """
@@ -14,9 +15,8 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "sphlab"
-ABOVE_THE_LOOP = ("sphlab.post", "sphlab.runner", "sphlab.validate", "sphlab.study", "sphlab.reproduce", "sphlab.sweeps",
-                  "sphlab.lab",
-                  "sphlab.cli")
+ABOVE_THE_LOOP = ("sphlab.post", "sphlab.case_outputs", "sphlab.catalogue", "sphlab.runner", "sphlab.validate",
+                  "sphlab.study", "sphlab.reproduce", "sphlab.sweeps", "sphlab.lab", "sphlab.cli")
 
 
 def module_name(path: Path) -> str:
@@ -77,6 +77,35 @@ def test_nothing_below_the_time_loop_imports_post_processing():
     assert "sphlab.simulation" in lower and "sphlab.cases.dambreak.case" in lower
     reaching_up = {m: sorted(t for t in graph[m] if upper(t) or t.endswith(".figures")) for m in lower}
     assert {m: t for m, t in reaching_up.items() if t} == {}
+
+
+def module_strings(path: Path) -> set[str]:
+    """The string constants of a module that name a sphlab module (what ``importlib`` would be
+    given)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    return {node.value for node in ast.walk(tree)
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value.startswith("sphlab.")}
+
+
+def test_post_processing_imports_neither_the_cases_nor_the_loop():
+    """``post`` reads run folders: it finds a case's presentation and acceptance through the
+    registry (``sphlab.registry``), and never imports ``sphlab.cases`` or ``sphlab.simulation``,
+    by an import statement or by name (``importlib``), so nothing there runs back up into the
+    layers below it."""
+    graph = imports()
+    below = ("sphlab.cases", "sphlab.simulation")
+    reaching = lambda m: any(m == b or m.startswith(b + ".") for b in below)  # noqa: E731
+    post = [m for m in graph if m == "sphlab.post" or m.startswith("sphlab.post.")]
+    assert "sphlab.post.presentation" in post and "sphlab.post.acceptance" in post
+    assert {m: sorted(t for t in graph[m] if reaching(t)) for m in post if any(reaching(t) for t in graph[m])} == {}
+    by_name = {}
+    for module in post:
+        path = PACKAGE.joinpath(*module.split(".")[1:])
+        path = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+        named = sorted(s for s in module_strings(path) if reaching(s.rstrip(".")))
+        if named:
+            by_name[module] = named
+    assert by_name == {}
 
 
 def test_case_definitions_keep_no_run_state(tmp_path):

@@ -249,7 +249,6 @@ def test_checkpoints_leave_the_solution_alone_and_fixed_steps_resume_exactly(tmp
     """The plate (fixed time step): checkpoints every call and calls of one step give the bits of
     one long call, and an interrupt (at a step between events) resumes to the same bits."""
     import sphlab.simulation.clock as clock  # the call size
-    import sphlab.simulation.loop as simulation  # the time loop's module
     plain = tmp_path / "plain"
     assert run_cli(["run", *TINY_PLATE, "-o", plain], capsys)[0] == 0
     monkeypatch.setattr(clock, "CALL_WALL_S", 1e-9)  # every call: one step
@@ -259,24 +258,25 @@ def test_checkpoints_leave_the_solution_alone_and_fixed_steps_resume_exactly(tmp
     assert_same_run(plain, small)
 
     stopped = tmp_path / "stopped"
-    real = simulation.Simulation._maybe_checkpoint
+    from sphlab.simulation.callbacks import Callbacks
+    real = Callbacks.between_calls
 
-    def interrupt_at_step_333(self):
-        real(self)
-        if self.steps >= 333 and self._signals.pending is None:
-            self._signals.pending = signal.SIGINT
+    def interrupt_at_step_333(self, sim):
+        real(self, sim)
+        if sim.steps >= 333 and sim._signals.pending is None:
+            sim._signals.pending = signal.SIGINT
 
-    monkeypatch.setattr(simulation.Simulation, "_maybe_checkpoint", interrupt_at_step_333)
+    monkeypatch.setattr(Callbacks, "between_calls", interrupt_at_step_333)
     code, _, err = run_cli(["run", *TINY_PLATE, "--set", "output.checkpoint_every=0", "-o", stopped], capsys)
     assert code == 130 and "interrupted by SIGINT at step 333" in err
-    monkeypatch.setattr(simulation.Simulation, "_maybe_checkpoint", real)
+    monkeypatch.setattr(Callbacks, "between_calls", real)
     code, _, err = run_cli(["resume", stopped, "--quiet"], capsys)
     assert code == 0, err
     assert_same_run(plain, stopped)
 
 
 def test_resume_refuses_what_it_cannot_continue(tmp_path, capsys, monkeypatch):
-    import sphlab.simulation as simulation
+    from sphlab.simulation.callbacks import Callbacks
     code, _, err = run_cli(["resume", tmp_path], capsys)  # not a run folder
     assert code == 2 and "not a run folder" in err and len(err.strip().splitlines()) == 1
     short = tmp_path / "short"  # "auto": a run shorter than a minute writes no checkpoint
@@ -287,16 +287,16 @@ def test_resume_refuses_what_it_cannot_continue(tmp_path, capsys, monkeypatch):
     assert code == 2 and "no checkpoint" in err
 
     stopped = tmp_path / "stopped"
-    real = simulation.Simulation._maybe_checkpoint
+    real = Callbacks.between_calls
 
-    def interrupt(self):
-        real(self)
-        if self.steps >= 100 and self._signals.pending is None:
-            self._signals.pending = signal.SIGTERM
+    def interrupt(self, sim):
+        real(self, sim)
+        if sim.steps >= 100 and sim._signals.pending is None:
+            sim._signals.pending = signal.SIGTERM
 
-    monkeypatch.setattr(simulation.Simulation, "_maybe_checkpoint", interrupt)
+    monkeypatch.setattr(Callbacks, "between_calls", interrupt)
     assert run_cli(["run", *TINY_PLATE, "-o", stopped], capsys)[0] == 143
-    monkeypatch.setattr(simulation.Simulation, "_maybe_checkpoint", real)
+    monkeypatch.setattr(Callbacks, "between_calls", real)
     toml = stopped / "case.toml"
     toml.write_text(toml.read_text().replace("T_top = 100.0", "T_top = 50.0"))
     code, _, err = run_cli(["resume", stopped], capsys)

@@ -6,6 +6,7 @@
 >>> result.summary["metrics"]["max_abs_error"]
 """
 
+from . import catalogue  # noqa: F401  (the built-in cases' presentations, into the registry)
 from ._version import __version__
 from .cases import Case, load_case
 from .kernels import KERNELS

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .cases import CASES
-from .post.acceptance import ACCEPTANCE, Check, check_run, check_summary, format_table
+from .post.acceptance import Check, check_run, check_summary, format_table
 
 CASE_NAMES = tuple(name for name, case in CASES.items() if case.acceptance)  # the registry's order
 
@@ -39,6 +39,10 @@ QUICK_SETTINGS: dict[str, dict[str, Any]] = {name: dict(CASES[name].quick_settin
 QUICK_NOTE = ("quick validation: the tank runs to t = 1 s instead of 5 s (its pressure errors are "
               "averaged over the last 0.5 s of the run), the 3D dam break to t = 0.6 s (the impact on P1, "
               "H3 and H2 wetting, with that form's limits); plate and dam break are unchanged")
+
+ACCEPTANCE = {name: list(definition.acceptance) for name, definition in CASES.items()}
+"""The acceptance table of the built-in cases: per case, the metrics of ``summary.json`` and their
+limits."""
 
 __all__ = ["ACCEPTANCE", "CASE_NAMES", "Check", "QUICK_NOTE", "REFERENCE_SETTINGS", "check_run", "check_summary",
            "format_table", "validate"]

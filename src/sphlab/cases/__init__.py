@@ -3,7 +3,8 @@
 Each case's folder holds everything about it: ``case.py`` (its parameters, set-up, probes and
 metrics), ``figures.py`` (its figures, drawn from a run folder) and ``acceptance.py`` (the
 settings it is validated at and the limits its metrics must stay below). Adding a case means a
-new folder and one line in :data:`CASES`.
+new folder, one line in :data:`CASES` (which hands the definitions to :mod:`sphlab.registry`)
+and one in :mod:`sphlab.catalogue` (its figures).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import registry
 from ..config import CaseError, read_toml
 from .base import Case, CaseDefinition
 from .dambreak import CASE as DAMBREAK
@@ -21,6 +23,8 @@ from .plate import CASE as PLATE
 from .tank import CASE as TANK
 
 CASES: dict[str, CaseDefinition] = {c.name: c for c in (PLATE, TANK, DAMBREAK, DAMBREAK3D)}  # the paper's order (4.1-4.3), then 3D
+for _definition in CASES.values():
+    registry.register(_definition)
 
 
 def builtin_cases() -> dict[str, CaseDefinition]:

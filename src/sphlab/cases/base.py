@@ -8,7 +8,7 @@ limits lie beside it in the same folder; post-processing reads the run folder.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -33,10 +33,18 @@ COMMON_SCHEMA: dict[str, Param] = {
                                      unit="s of simulated time"),
     "output.plots": Param(True, "Draw the case's figures at the end of the run."),
     "output.vtk": Param(True, "Write a ParaView (.pvd + .vtu) time series at the end of the run."),
-    "output.vtk_compression": Param("none", 'Compression of the ParaView files: "none" (the fastest to write: '
-                                    '1.6 ms a 2,290-particle file) or "zlib" (a third of the size, 9 ms a file).',
+    "output.vtk_compression": Param("none", 'Compression of the ParaView files: "none" (the fastest to write) or '
+                                    '"zlib" (a third of the size, slower to write).',
                                     choices=("none", "zlib")),
 }
+
+
+def common(key: str, default: Any, note: str = "") -> Param:
+    """The common parameter ``key`` (:data:`COMMON_SCHEMA`) with the default ``default``: its
+    documentation, kind, bounds and unit kept, ``note`` added to its documentation."""
+    param = COMMON_SCHEMA[key]
+    doc = f"{param.doc[:-1]} ({note})." if note and param.doc.endswith(".") else param.doc + (f" ({note})" if note else "")
+    return replace(param, default=default, doc=doc)
 
 
 def schema_with(common_overrides: dict[str, Param], own: dict[str, Param]) -> dict[str, Param]:
@@ -49,6 +57,25 @@ def schema_with(common_overrides: dict[str, Param], own: dict[str, Param]) -> di
     return schema
 
 
+@dataclass(frozen=True)
+class OutputSettings:
+    """What a run writes, typed (the ``output.*`` keys of a built case)."""
+
+    every: float  # s of simulated time between snapshots
+    checkpoint_every: float | str  # s of simulated time between restart files, 0 (none) or "auto"
+    plots: bool  # the case's figures at the end
+    vtk: bool  # a ParaView series at the end
+    vtk_compression: str  # "none" or "zlib"
+
+    @classmethod
+    def of(cls, params: dict[str, Any]) -> "OutputSettings":
+        """From a case's resolved parameters (a custom case's schema may leave the optional ones
+        out: no checkpoints, plots or ParaView files then)."""
+        return cls(float(params["output.every"]), params.get("output.checkpoint_every", 0.0),
+                   bool(params.get("output.plots", False)), bool(params.get("output.vtk", False)),
+                   str(params.get("output.vtk_compression", "none")))
+
+
 @dataclass
 class Case:
     """Everything a run needs, built from resolved parameters."""
@@ -57,12 +84,23 @@ class Case:
     params: dict[str, Any]
     particles: Particles
     scheme: Any
-    t_end: float
-    dt: float | str
-    output_every: float
     domain: tuple[np.ndarray, np.ndarray]  # particles outside this box mean the run diverged
     definition: "CaseDefinition"
     info: dict[str, Any] = field(default_factory=dict)  # derived numbers (dx, h, c0...) for the summary
+
+    @property
+    def t_end(self) -> float:
+        """``time.t_end`` (s)."""
+        return float(self.params["time.t_end"])
+
+    @property
+    def dt(self) -> float | str:
+        """``time.dt``: a time step (s) or "auto"."""
+        return self.params["time.dt"]
+
+    @property
+    def output(self) -> OutputSettings:
+        return OutputSettings.of(self.params)
 
     def to_toml(self) -> str:
         return to_toml({"case": self.name, **self.params},
@@ -168,7 +206,3 @@ class CaseDefinition:
         """The run's curves now, one per :meth:`live_plots` entry (called between compiled calls,
         in the run's process)."""
         return []
-
-    def stop_reason(self, sim) -> str | None:
-        """A reason to stop early (e.g. steady state), or None."""
-        return None

@@ -18,6 +18,10 @@ from ..physics.eos import tait_b, tait_c0
 from ..physics.models import (CSPM, ArtificialViscosity, DensityDiffusion, FluidModel, FreeSurface,
                               LaminarViscosity, Smoothing, TaitEOS, TimeStepping, Walls)
 
+FLUID_INTEGRATOR = Param("predictor_corrector", "Time integrator (the predictor-corrector: second order, one rate "
+                         "evaluation per step).", choices=tuple(INTEGRATORS))
+"""``time.integrator`` of the fluid cases (every integrator of :data:`sphlab.integrators.INTEGRATORS`)."""
+
 FLUID_SCHEMA: dict[str, Param] = {
     "physics.rho0": Param(1000.0, "Reference density.", low=0.0, low_open=True, unit="kg/m^3"),
     "physics.gamma": Param(7.0, "Tait exponent gamma (paper eq. 19).", low=1.0),

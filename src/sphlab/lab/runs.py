@@ -5,14 +5,14 @@ plot shows), waits while paused, and stops with a checkpoint when asked.
 
 A process, not a thread: the run's Python work between its calls (checks, probes, snapshots, the
 outputs' thread) and the web server's (a frame's message, the page's callbacks) would otherwise
-take Python's lock in turn, and each would wait for the other: measured on the default dam break
-with the page open in headless Chromium, a run in a thread of the server stepped 1.5 to 2 times
-slower than alone, and the page drew 14 to 17 frames per second. Frames go through a short
-queue; when it is full the frame is dropped, so a slow page never holds the solver up.
+take Python's lock in turn, and each would wait for the other (docs/lab.md, "Speed"). Frames go
+through a short queue; when it is full the frame is dropped, so a slow page never holds the
+solver up.
 
-The frames change nothing of the run: the calls are shorter (:data:`FRAME_INTERVAL_S`), and the
-steps never depend on the calls' size (:mod:`sphlab.simulation.loop`), so a run made in the lab
-gives the same bits as the same case run with ``sphlab run``.
+The frames change nothing of the run: they are a callback between calls (:class:`LiveFrames`),
+the calls are shorter (:data:`FRAME_INTERVAL_S`), and the steps never depend on the calls' size
+(:mod:`sphlab.simulation.loop`), so a run made in the lab gives the same bits as the same case run
+with ``sphlab run``.
 """
 
 from __future__ import annotations
@@ -34,9 +34,8 @@ from ..particles import FLUID
 
 FRAME_INTERVAL_S = 1.0 / 24.0
 """Wall time between two frames (24 per second), on a fixed beat. A frame is taken between two
-compiled calls, so the calls last a third of it: with calls of a whole interval, cut short at the
-case's probe times (the dam break's every 2.5 ms of simulated time), frames came 47 ms apart
-(21 per second); with a third, 42 ms (the calls' boundaries cost about 1 ms each)."""
+compiled calls, so the calls last a third of it: calls cut short at the case's probe times would
+otherwise make the frames late (docs/lab.md, "Speed")."""
 
 CURVE_INTERVAL_S = 0.5
 """Wall time between two updates of the comparison curves (the plate's Fourier series costs a
@@ -50,10 +49,8 @@ MAX_RUNS = 4
 
 PAGE_CORES = 1
 """Cores the page needs beside a run (the browser drawing the frames, this server). On a machine
-with no more than this many cores beyond one, a run steps on one thread: measured on the default
-dam break with the page open in headless Chromium on 2 cores, Chromium took about 0.6 of a core
-and the server 0.2, and a two-thread run, whose every parallel loop waits for the thread that
-lost its core, stepped 3.8-3.9 s against 3.3-3.5 s on one thread (1.7 s on two with no page)."""
+with no more than this many cores beyond one, a run steps on one thread: a two-thread run's every
+parallel loop would wait for the thread that lost its core to the page (docs/lab.md, "Speed")."""
 
 
 def run_threads() -> str | None:
@@ -263,19 +260,95 @@ class LabRun:
 
 
 # in the run's process ---------------------------------------------------------------------------
+class LiveFrames:
+    """The lab's callback between two compiled calls of its run (every call): a frame for the page
+    when one is due, the wait while paused, the stop when asked (``frames``, ``go``, ``stop``,
+    ``stepping``, ``field_index``: the queue and the flags the server shares with the process)."""
+
+    def __init__(self, case: Case, frames, go, stop, stepping, field_index, server: int):
+        self.fields = fields_of(case)
+        self.names = list(self.fields)
+        self.frames, self.go, self.stop, self.stepping, self.field_index = frames, go, stop, stepping, field_index
+        self.server = server
+        self.seq = 0
+        self.start = time.perf_counter()
+        self.next_frame = self.last_curves = -1.0  # when the next frame is due (perf_counter)
+        self.last_field = -1
+        self.final_sent = False  # the final state's frame is sent (at the end of the loop)
+
+    def __call__(self, sim) -> None:
+        self.stepping.set()
+        if os.getppid() != self.server:  # the server is gone (killed): stop, with a checkpoint
+            self.stop.set()
+            self.go.set()
+        now = time.perf_counter()
+        if sim.t >= sim.case.t_end or sim.scheme.finished:  # the end: the final state, before the outputs
+            self.publish(sim, now, final=True)
+            self.final_sent = True
+            return
+        if now >= self.next_frame or self.field_index.value != self.last_field:
+            self.publish(sim, now)
+            # frames on a fixed beat (a frame late by part of a call does not delay the next),
+            # never two within half an interval
+            self.next_frame = max(self.next_frame + FRAME_INTERVAL_S, now + 0.5 * FRAME_INTERVAL_S)
+        while not self.go.wait(0.1):
+            if self.stop.is_set():
+                break
+        if self.stop.is_set():
+            sim.request_stop()
+
+    def publish(self, sim, now: float, final: bool = False) -> None:
+        p = sim.particles
+        shown = np.flatnonzero(p.kind == FLUID)
+        shown = shown[:: max(1, -(-shown.size // MAX_POINTS))]
+        self.last_field = self.field_index.value
+        name = self.names[self.last_field]
+        with np.errstate(all="ignore"):
+            value = np.asarray(self.fields[name][1](sim))[shown]
+            curves = None
+            if final or now - self.last_curves >= CURVE_INTERVAL_S:
+                curves = sim.case.definition.live_curves(sim)
+                self.last_curves = now
+        self.seq += 1
+        frame = Frame(self.seq, sim.t, sim.steps, p.x[shown].astype(np.float32), value.astype(np.float32),
+                      name, curves, now - self.start)
+        try:
+            if final:
+                self.frames.put(frame, timeout=10)
+            else:
+                self.frames.put_nowait(frame)
+        except queue.Full:  # the page is behind: this frame is not drawn
+            pass
+
+
+def ended_by(exc: BaseException, sim, stepping) -> "Ended":
+    """How a lab run that raised ``exc`` ended, as the page shows it (one line)."""
+    from ..config import CaseError
+    from ..simulation.errors import Diverged, Interrupted
+    summary = sim.summary if sim is not None else {}
+    if isinstance(exc, Interrupted):
+        return Ended("stopped", str(exc), summary)
+    if isinstance(exc, Diverged):
+        return Ended("diverged", str(exc), summary)
+    if isinstance(exc, CaseError):
+        return Ended("failed", str(exc), bad_input=not stepping.is_set())
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    if isinstance(exc, OSError):  # its strerror, not its file name (a path outside the run folder)
+        text = exc.strerror or ""
+    return Ended("failed", f"{type(exc).__name__}: {text}", summary)
+
+
 def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames, go, stop, stepping,
                    field_index) -> None:
     """The body of a lab run's process: the case rebuilt from its resolved values, run to its end
-    (or until stopped), each frame put on ``frames`` (dropped when the page is behind), and last
-    how it ended."""
+    (or until stopped) by the runner with :class:`LiveFrames` between its calls, and last how it
+    ended."""
     import signal
 
     from ..cases import load_case
-    from ..config import CaseError
     from ..post.acceptance import check_summary
-    from ..post.outputs import CaseOutputs
-    from ..simulation import Simulation
-    from ..simulation.errors import Diverged, Interrupted
+    from ..runner import simulation_for
+    from ..simulation import EveryCall
 
     # Ctrl-C in a terminal reaches the server and its runs alike: before the run begins it is
     # ignored here (the server stops its runs itself); during the run the time loop's own handler
@@ -285,90 +358,23 @@ def run_in_process(case_name: str, params: dict[str, Any], run_dir: str, frames,
     threads = run_threads()
     if "SPHLAB_THREADS" not in os.environ and threads is not None:
         os.environ["SPHLAB_THREADS"] = threads  # (read when the run's scheme is prepared)
-
-    class Reporter:
-        """Between two compiled calls: a frame when one is due, the wait while paused, the stop."""
-
-        def __init__(self, case: Case):
-            self.fields = fields_of(case)
-            self.names = list(self.fields)
-            self.seq = 0
-            self.start = time.perf_counter()
-            self.next_frame = self.last_curves = -1.0  # when the next frame is due (perf_counter)
-            self.last_field = -1
-            self.final_sent = False  # the final state's frame is sent (at the end of the loop)
-
-        def between_calls(self, sim) -> None:
-            stepping.set()
-            if os.getppid() != server:  # the server is gone (killed): stop, with a checkpoint
-                stop.set()
-                go.set()
-            now = time.perf_counter()
-            if sim.t >= sim.case.t_end or sim.scheme.finished:  # the end: the final state, before the outputs
-                self.publish(sim, now, final=True)
-                self.final_sent = True
-                return
-            if now >= self.next_frame or field_index.value != self.last_field:
-                self.publish(sim, now)
-                # frames on a fixed beat (a frame late by part of a call does not delay the next),
-                # never two within half an interval
-                self.next_frame = max(self.next_frame + FRAME_INTERVAL_S, now + 0.5 * FRAME_INTERVAL_S)
-            while not go.wait(0.1):
-                if stop.is_set():
-                    break
-            if stop.is_set():
-                sim.request_stop()
-
-        def publish(self, sim, now: float, final: bool = False) -> None:
-            p = sim.particles
-            shown = np.flatnonzero(p.kind == FLUID)
-            shown = shown[:: max(1, -(-shown.size // MAX_POINTS))]
-            self.last_field = field_index.value
-            name = self.names[self.last_field]
-            with np.errstate(all="ignore"):
-                value = np.asarray(self.fields[name][1](sim))[shown]
-                curves = None
-                if final or now - self.last_curves >= CURVE_INTERVAL_S:
-                    curves = sim.case.definition.live_curves(sim)
-                    self.last_curves = now
-            self.seq += 1
-            frame = Frame(self.seq, sim.t, sim.steps, p.x[shown].astype(np.float32), value.astype(np.float32),
-                          name, curves, now - self.start)
-            try:
-                if final:
-                    frames.put(frame, timeout=10)
-                else:
-                    frames.put_nowait(frame)
-            except queue.Full:  # the page is behind: this frame is not drawn
-                pass
-
     ended = Ended("failed", "")
-    sim = None
+    sim = live = None
     try:
         case = load_case(case_name, params)
-        reporter = Reporter(case)
-        sim = Simulation(case, run_dir, progress=False, log=lambda line: None, outputs=CaseOutputs(case, Path(run_dir)))
-        sim.before_call = reporter.between_calls  # frames, pause and stop between compiled calls
-        sim.clock.call_wall_s = FRAME_INTERVAL_S / 3  # calls of a third of a frame's interval
-        sim.clock.after_first_call = 16  # (256 steps would leave the page without a frame for a third of a second)
+        live = LiveFrames(case, frames, go, stop, stepping, field_index, server)
+        # calls of a third of a frame's interval (docs/lab.md)
+        sim = simulation_for(case, run_dir, log=lambda line: None, callbacks=[("live_frames", live, EveryCall())],
+                             call_wall_s=FRAME_INTERVAL_S / 3)
         result = sim.run()
         ended = Ended("finished", f"finished at t = {sim.t:.4g} s after {sim.steps} steps", result.summary,
                       check_summary(case.params, result.summary))
-    except Interrupted as exc:
-        ended = Ended("stopped", str(exc), sim.summary if sim else {})
-    except Diverged as exc:
-        ended = Ended("diverged", str(exc), sim.summary if sim else {})
-    except CaseError as exc:
-        ended = Ended("failed", str(exc), bad_input=not stepping.is_set())
     except Exception as exc:  # shown in the page (one line); the server goes on
-        text = str(exc).splitlines()[0] if str(exc) else ""
-        if isinstance(exc, OSError):  # its strerror, not its file name (a path outside the run folder)
-            text = exc.strerror or ""
-        ended = Ended("failed", f"{type(exc).__name__}: {text}", sim.summary if sim else {})
+        ended = ended_by(exc, sim, stepping)
     finally:
-        if sim is not None and stepping.is_set() and not reporter.final_sent:  # stopped, diverged: the last state
+        if live is not None and stepping.is_set() and not live.final_sent:  # stopped, diverged: the last state
             try:
-                reporter.publish(sim, time.perf_counter(), final=True)
+                live.publish(sim, time.perf_counter(), final=True)
             except Exception:  # the state is unusable, or nobody reads the frames any more
                 pass
         try:

@@ -7,13 +7,14 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cases import CASES
-from ..cases.base import Criterion
+from .. import registry
 from ..io.run_folder import load_run
 
-ACCEPTANCE: dict[str, list[Criterion]] = {name: list(case.acceptance) for name, case in CASES.items()}
-"""The acceptance table of the built-in cases: per case, the metrics of ``summary.json`` and their
-limits (what ``sphlab validate`` lists; :func:`check_summary` reads the registry itself)."""
+
+def acceptance_table() -> dict[str, list]:
+    """The acceptance table of the registered cases: per case, the metrics of ``summary.json`` and
+    their limits (:class:`~sphlab.cases.base.Criterion`; what ``sphlab validate`` lists)."""
+    return {name: list(definition.acceptance) for name, definition in registry.DEFINITIONS.items()}
 
 
 @dataclass
@@ -46,7 +47,7 @@ def check_summary(params: dict, summary: dict) -> list[Check]:
     metrics = summary.get("metrics") or {}
     status = str(summary.get("status", "ok"))
     out = []
-    definition = CASES.get(case)
+    definition = registry.definition(case)
     for c in (definition.acceptance if definition is not None else []):
         if not c.applies(params):
             continue

@@ -2,16 +2,17 @@
 axis limits of its pictures, and the colour scale of its animation.
 
 Each case says so in its folder (``cases/<name>/figures.py``, a :class:`Presentation` named
-``PRESENTATION``); the generic figures, the animation and the report ask :func:`presentation`.
-A case without a figures module gets the defaults.
+``PRESENTATION``, which :mod:`sphlab.catalogue` hands to the registry); the generic figures, the
+animation and the report ask :func:`presentation`. A case without one gets the defaults.
 """
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
+
+from .. import registry
 
 
 @dataclass(frozen=True)
@@ -48,24 +49,15 @@ DEFAULT = Presentation()
 def presentation(case: str, definition=None) -> Presentation:
     """The presentation of the case named ``case``: its definition's own ``presentation``
     attribute where it has one (a case defined outside the package, see docs/custom_cases.md;
-    ``definition`` or the one registered under that name), else its folder's figures module,
-    else the defaults."""
+    ``definition`` or the one registered under that name), else the one registered for that
+    name (:mod:`sphlab.registry`), else the defaults."""
     if definition is None:
-        from ..cases import CASES
-        definition = CASES.get(case)
+        definition = registry.definition(case)
     own = getattr(definition, "presentation", None)
     if isinstance(own, Presentation):
         return own
-    if not case or not case.isidentifier():
-        return DEFAULT
-    name = f"sphlab.cases.{case}.figures"
-    try:
-        module = importlib.import_module(name)
-    except ModuleNotFoundError as exc:
-        if exc.name not in (name, f"sphlab.cases.{case}"):  # a module the figures need is missing
-            raise
-        return DEFAULT
-    return getattr(module, "PRESENTATION", DEFAULT)
+    found = registry.presentation(case)
+    return found if isinstance(found, Presentation) else DEFAULT
 
 
 def case_figures(run_dir: Path) -> list[Path]:

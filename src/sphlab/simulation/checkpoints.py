@@ -1,5 +1,5 @@
 """Checkpoints: the restart file of a run between two compiled calls (the particles, the
-scheme's own state and the loop's clock and events), and the rebuilding of that state when the
+scheme's own state, and each part of the loop's own: the clock, the snapshots, the callbacks), and the rebuilding of that state when the
 run is resumed (``sphlab resume``)."""
 
 from __future__ import annotations
@@ -10,27 +10,22 @@ from typing import Any
 
 import numpy as np
 
+from ..config import CaseError
 from ..io.checkpoint import checkpoint_path, write_checkpoint
 from .replay import scheme_arrays
 
-LOOP_KEYS = ("t", "steps", "next_checkpoint", "checkpoint_index", "compile_s")
-"""The loop's counters a checkpoint holds (with the events', the clock's, the snapshot number, the
-warnings and the wall times)."""
-EVENT_KEYS = ("n_out", "next_output", "next_probe")  # of sim.events
-CLOCK_KEYS = ("anchor_t", "anchor_steps")  # of sim.clock
-
 
 def loop_state(sim) -> dict[str, Any]:
+    """What a checkpoint holds beside the particles: the loop's own counters, then each part's
+    state as the part gives it (the clock, the snapshots, the callbacks and their schedules, the
+    scheme)."""
     return {
-        "t": sim.t, "steps": sim.steps, "snapshot_index": sim.snapshots.index,
-        "n_out": sim.events.n_out, "next_output": sim.events.next_output, "next_probe": sim.events.next_probe,
-        "next_checkpoint": sim.next_checkpoint, "checkpoint_index": sim.checkpoint_index,
-        "anchor_t": sim.clock.anchor_t, "anchor_steps": sim.clock.anchor_steps,
-        "probe_data": sim.probes.state(), "warnings": sim.warnings,
-        "scheme": sim.scheme.checkpoint_state(), "scheme_arrays": scheme_arrays(sim.scheme),
-        "compile_s": sim.compile_s,
+        "t": sim.t, "steps": sim.steps, "checkpoint_index": sim.checkpoint_index, "compile_s": sim.compile_s,
+        "warnings": sim.warnings,
         "wall_s": sim.wall_s_before + (time.perf_counter() - sim.wall_start),
         "stepping_s": sim.stepping_s_before + (time.perf_counter() - sim.stepping_start),
+        "clock": sim.clock.state(), "snapshots": sim.snapshots.state(), "callbacks": sim.callbacks.state(),
+        "scheme": sim.scheme.checkpoint_state(), "scheme_arrays": scheme_arrays(sim.scheme),
     }
 
 
@@ -50,8 +45,11 @@ def write(sim) -> Path:
 def restore(sim) -> list[str]:
     """Rebuild the state of the checkpoint: the case's probes start from the initial state
     (as in the first session), then the particles, the scheme's derived structures and its
-    scalars, the probe series and the loop's counters."""
+    state, and each part of the loop from its own state."""
     path, arrays, state = sim.resume_from
+    if "callbacks" not in state:
+        raise CaseError(f"checkpoint {path} was written by an earlier sphlab version; resume it with that version, "
+                        f"or run the case again")
     sim.case.definition.on_start(sim)  # sees the initial particles, like the first session
     for name, arr in arrays.items():
         current = getattr(sim.particles, name)
@@ -63,17 +61,16 @@ def restore(sim) -> list[str]:
     sim.setup_dt()
     sim.scheme.restore_state(state["scheme"])
     sim.scheme.restore_arrays(state.get("scheme_arrays", {}))
-    for owner, keys in ((sim, LOOP_KEYS), (sim.events, EVENT_KEYS), (sim.clock, CLOCK_KEYS)):
-        for key in keys:
-            setattr(owner, key, state[key])
-    sim.snapshots.index = state["snapshot_index"]
-    sim.probes.restore(state["probe_data"])
+    sim.t, sim.steps = float(state["t"]), int(state["steps"])
+    sim.checkpoint_index, sim.compile_s = int(state["checkpoint_index"]), float(state["compile_s"])
     sim.warnings = list(state.get("warnings", []))
     sim.wall_s_before = float(state.get("wall_s", 0.0))
     sim.stepping_s_before = float(state.get("stepping_s", 0.0))
+    sim.clock.restore(state["clock"])
+    sim.snapshots.restore(state["snapshots"])
+    sim.callbacks.restore(state["callbacks"])
+    if "checkpoints" in sim.callbacks:  # the next checkpoint after now (its interval is read again)
+        sim.callbacks["checkpoints"].schedule.passed(sim)
     sim.checkpoint_path = path
-    if sim.checkpoint_schedule.every > 0:  # the interval may only be read now
-        sim.next_checkpoint = sim.checkpoint_schedule.after(sim.t)
     sim.log(f"resuming {sim.run_dir} from {path.name}: step {sim.steps}, t = {sim.t:.6g} s")
     return []
-

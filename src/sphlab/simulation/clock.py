@@ -22,6 +22,22 @@ class StepClock:
     after_first_call: int = 256  # steps of the second call (the first one's time includes loading the kernels)
     call_wall_s: float | None = None  # aim of a call's wall time (None: CALL_WALL_S; the lab asks for shorter calls)
 
+    @classmethod
+    def aiming_at(cls, call_wall_s: float | None) -> "StepClock":
+        """The clock of calls of ``call_wall_s`` (None: :data:`CALL_WALL_S`). Shorter calls (the
+        lab's, a frame each) start their second call with 16 steps, not 256: the page would
+        otherwise wait a whole 256-step call for its second frame."""
+        if call_wall_s is None:
+            return cls()
+        return cls(call_wall_s=call_wall_s, after_first_call=16)
+
+    def state(self) -> dict:
+        """The last landing time and the fixed steps since, for a checkpoint."""
+        return {"anchor_t": self.anchor_t, "anchor_steps": self.anchor_steps}
+
+    def restore(self, state: dict) -> None:
+        self.anchor_t, self.anchor_steps = float(state["anchor_t"]), int(state["anchor_steps"])
+
     def advance(self, scheme, particles, t: float, t_stop: float) -> tuple[int, float, bool]:
         """One compiled call from ``t`` towards ``t_stop``; returns (steps taken, the new time,
         t_stop reached)."""

@@ -23,8 +23,7 @@ def scheme_arrays(scheme) -> dict[str, np.ndarray]:
 def save_state(sim) -> dict[str, Any]:
     """A copy of the state before a compiled call (to replay it, or to keep it)."""
     return {"arrays": {k: v.copy() for k, v in sim.particles.arrays().items()},
-            "t": sim.t, "steps": sim.steps, "anchor_t": sim.clock.anchor_t,
-            "anchor_steps": sim.clock.anchor_steps, "scheme": sim.scheme.checkpoint_state(),
+            "t": sim.t, "steps": sim.steps, "clock": sim.clock.state(), "scheme": sim.scheme.checkpoint_state(),
             "scheme_arrays": scheme_arrays(sim.scheme)}
 
 
@@ -32,7 +31,7 @@ def restore_state(sim, saved: dict[str, Any]) -> None:
     for name, arr in saved["arrays"].items():
         getattr(sim.particles, name)[...] = arr
     sim.t, sim.steps = saved["t"], saved["steps"]
-    sim.clock.anchor_t, sim.clock.anchor_steps = saved["anchor_t"], saved["anchor_steps"]
+    sim.clock.restore(saved["clock"])
     sim.scheme.restore_state(saved["scheme"])
     sim.scheme.restore_arrays(saved["scheme_arrays"])
 

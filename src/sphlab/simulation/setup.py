@@ -52,11 +52,12 @@ def check_settings(case: Case, dt_limit: float, dt_fixed: float) -> list[str]:
                             f"more than a run can take ({MAX_STEPS:.0e}); use a shorter time.t_end or a larger time.dt")
         if n_steps > LONG_RUN_STEPS:
             found.append(f"about {n_steps:.3g} time steps to time.t_end = {case.t_end:g} s: a very long run")
-    n_out = case.t_end / case.output_every
+    output = case.output
+    n_out = case.t_end / output.every
     if n_out > MAX_SNAPSHOTS:
-        raise CaseError(f"output.every = {case.output_every:g} s writes {n_out:.3g} snapshots to time.t_end = "
+        raise CaseError(f"output.every = {output.every:g} s writes {n_out:.3g} snapshots to time.t_end = "
                         f"{case.t_end:g} s; at most {MAX_SNAPSHOTS} (use a larger output.every)")
-    every = params.get("output.checkpoint_every", 0.0)
+    every = output.checkpoint_every
     if isinstance(every, (int, float)) and every > 0 and case.t_end / every > MAX_SNAPSHOTS:
         raise CaseError(f"output.checkpoint_every = {every:g} s writes {case.t_end / every:.3g} checkpoints; "
                         f"at most {MAX_SNAPSHOTS} (use a larger output.checkpoint_every)")

@@ -13,19 +13,28 @@ from ..io.snapshots import SNAPSHOT_DIR, snapshot_bytes, write_snapshot
 
 
 class SnapshotWriter:
-    """Writes ``snapshots/snapshot_NNNN.h5`` in order (``index``: the next number); ``writing(what)``
-    is the run's context that turns a failed write into its one-line error."""
+    """Writes ``snapshots/snapshot_NNNN.h5`` of the run folder it is opened on, in order
+    (``index``: the next number); ``writing(what)`` is the run's context that turns a failed write
+    into its one-line error."""
 
-    def __init__(self, run_dir: Path, hooks: OutputHooks, writing: Callable):
-        self.run_dir = Path(run_dir)
+    def __init__(self, hooks: OutputHooks, writing: Callable):
         self.hooks = hooks
         self.writing = writing
         self.index = 0
+        self.run_dir: Path | None = None  # the run folder, while the run is on
         self._outputs: BackgroundOutputs | None = None  # the output thread, while the run is on
 
-    def open(self) -> None:
-        """Start the output thread (its jobs wait for :meth:`start`)."""
+    def open(self, run_dir: Path) -> None:
+        """Start the output thread (its jobs wait for :meth:`start`) for the run folder ``run_dir``."""
+        self.run_dir = Path(run_dir)
         self._outputs = BackgroundOutputs(self.run_dir, self.hooks)
+
+    def state(self) -> dict:
+        """The number of the next snapshot, for a checkpoint."""
+        return {"index": self.index}
+
+    def restore(self, state: dict) -> None:
+        self.index = int(state["index"])
 
     def start(self) -> None:
         """The run's first compiled call has returned: the output jobs may run."""
@@ -65,12 +74,12 @@ class SnapshotWriter:
             self._outputs.close_snapshots()
             self.raise_failure()
 
-    def after_run(self, writing: Callable, log: Callable[[str], None]) -> None:
+    def after_run(self, run_dir: Path, writing: Callable, log: Callable[[str], None]) -> None:
         """The hooks' end of a run that finished (its figures, report...), where they run."""
         if self._outputs is not None:
             self._outputs.after_run(writing, log)
         else:
-            self.hooks.after_run(self.run_dir, lambda: None, writing, log)
+            self.hooks.after_run(Path(run_dir), lambda: None, writing, log)
 
     def close(self) -> None:
         """Finish the jobs and stop the output thread (and the hooks' processes)."""

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ..base import Case, CaseDefinition, LiveCurve, LivePlot, schema_with
+from ..base import Case, CaseDefinition, LiveCurve, LivePlot, common, schema_with
 from ...config import CaseError, Param
 from ...schemes.wcsph import WeaklyCompressible
 from ...particles import FLUID, Particles
@@ -43,7 +43,7 @@ from ...reference import martin_moyce
 from ...reference.hydrostatic import tait_density, tait_hydrostatic_pressure
 from . import acceptance as validation
 from . import live
-from ..water import FLUID_SCHEMA, box_walls, fluid_model
+from ..water import FLUID_INTEGRATOR, FLUID_SCHEMA, box_walls, fluid_model
 
 PRESETS = {
     "modern": {},
@@ -88,13 +88,10 @@ class DamBreakCase(CaseDefinition):
     presets = PRESETS
     schema = schema_with(
         {
-            "time.t_end": Param(0.3, "Simulated time (the paper: 0.3 s).", low=0.0, low_open=True, unit="s"),
-            "time.dt": Param("auto", 'Time step; "auto" for the CFL step (the paper: 1e-5 s).',
-                             kind="float_or_auto", low=0.0, low_open=True, unit="s"),
-            "time.integrator": Param("predictor_corrector", "Time integrator (the predictor-corrector: second order, "
-                                     "one rate evaluation per step).",
-                                     choices=("euler", "symplectic_euler", "symplectic", "predictor_corrector")),
-            "output.every": Param(0.01, "Interval between snapshots.", low=0.0, low_open=True, unit="s"),
+            "time.t_end": common("time.t_end", 0.3, "the paper: 0.3 s"),
+            "time.dt": common("time.dt", "auto", "the paper: 1e-5 s"),
+            "time.integrator": FLUID_INTEGRATOR,
+            "output.every": common("output.every", 0.01),
         },
         {
             "preset": Param("modern", "Settings preset; every key below still overrides it.", choices=tuple(PRESETS)),
@@ -160,8 +157,7 @@ class DamBreakCase(CaseDefinition):
         info = {"dx": dx, "h": h, "h_over_dx": h / dx, "c0": eos.c0, "B": eos.b, "kernel": kernel.name,
                 "column": [nx, ny], "column_width": width, "column_height": height, "n2": height / width,
                 "v_expected": v_expected, "mach": v_expected / eos.c0}
-        return Case(self.name, params, particles, scheme, params["time.t_end"], params["time.dt"],
-                    params["output.every"], (lower, upper), self, info)
+        return Case(self.name, params, particles, scheme, (lower, upper), self, info)
 
     # -- probes ----------------------------------------------------------------------------------
     probe_every = 0.0025

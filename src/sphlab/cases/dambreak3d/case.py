@@ -31,14 +31,14 @@ from typing import Any
 
 import numpy as np
 
-from ..base import COMMON_SCHEMA, Case, CaseDefinition, LiveCurve, LivePlot, schema_with
+from ..base import COMMON_SCHEMA, Case, CaseDefinition, LiveCurve, LivePlot, common, schema_with
 from ...boundaries import open_box_wall_layers
 from ...config import CaseError, Param
 from ...particles import FLUID, VIRTUAL, Particles
 from ...reference import spheric2
 from ...reference.hydrostatic import tait_density, tait_hydrostatic_pressure
 from ...schemes.wcsph import WeaklyCompressible
-from ..water import FLUID_SCHEMA, fluid_model
+from ..water import FLUID_INTEGRATOR, FLUID_SCHEMA, fluid_model
 from . import acceptance as validation
 from . import live
 from .sensors import DRY_FRACTION, face_pressures, line_heights
@@ -83,11 +83,9 @@ class DamBreak3DCase(CaseDefinition):
     description = "SPHERIC Test 2: a 3D dam break against a box, sensor by sensor against MARIN's data"
     schema = schema_with(
         {
-            "time.t_end": Param(6.0, "Simulated time (SPHERIC: 6 s).", low=0.0, low_open=True, unit="s"),
-            "time.integrator": Param("predictor_corrector", "Time integrator (the predictor-corrector: second order, "
-                                     "one rate evaluation per step).",
-                                     choices=("euler", "symplectic_euler", "symplectic", "predictor_corrector")),
-            "output.every": Param(0.2, "Interval between snapshots.", low=0.0, low_open=True, unit="s"),
+            "time.t_end": common("time.t_end", 6.0, "SPHERIC: 6 s"),
+            "time.integrator": FLUID_INTEGRATOR,
+            "output.every": common("output.every", 0.2),
             "physics.kernel": Param("auto", 'Smoothing kernel; "auto": the quintic spline at h = dx.',
                                     choices=("auto",) + COMMON_SCHEMA["physics.kernel"].choices),
         },
@@ -187,8 +185,7 @@ class DamBreak3DCase(CaseDefinition):
                 "support_radius": kernel.radius(h), "v_expected": v_expected, "mach": v_expected / eos.c0,
                 "gauges": gauges, "sensors": sensors,
                 "water_volume": float(len(x_fluid) * cell_volume)}
-        return Case(self.name, params, particles, scheme, params["time.t_end"], params["time.dt"],
-                    params["output.every"], (lower, upper), self, info)
+        return Case(self.name, params, particles, scheme, (lower, upper), self, info)
 
     # -- probes ----------------------------------------------------------------------------------
     probe_every = 0.001

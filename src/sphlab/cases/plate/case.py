@@ -23,7 +23,7 @@ import numpy as np
 
 from . import acceptance as validation
 from . import live
-from ..base import Case, CaseDefinition, LiveCurve, LivePlot, schema_with
+from ..base import Case, CaseDefinition, LiveCurve, LivePlot, common, schema_with
 from ...config import CaseError, Param
 from ...kernels import get_kernel
 from ...particles import FLUID, VIRTUAL, Particles
@@ -95,7 +95,7 @@ class PlateCase(CaseDefinition):
                              kind="float_or_auto", low=0.0, low_open=True, unit="s"),
             "time.integrator": Param("euler", "Time integrator (heat conduction: explicit Euler).",
                                      choices=("euler",)),
-            "output.every": Param(0.05, "Interval between snapshots.", low=0.0, low_open=True, unit="s"),
+            "output.every": common("output.every", 0.05),
         },
         {
             "geometry.np": Param(50, "Real particles per side (the paper: 50 to 90).", low=4, high=2000),
@@ -151,8 +151,7 @@ class PlateCase(CaseDefinition):
         margin = radius + dx
         domain = (np.array([-margin, -margin]), np.array([size + margin, size + margin]))
         info = {"dx": dx, "h": h, "support_radius": radius, "kernel": kernel.name}
-        return Case(self.name, params, particles, scheme, params["time.t_end"], params["time.dt"],
-                    params["output.every"], domain, self, info)
+        return Case(self.name, params, particles, scheme, domain, self, info)
 
     # -- results ---------------------------------------------------------------------------------
     @staticmethod

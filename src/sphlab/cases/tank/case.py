@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..base import COMMON_SCHEMA, Case, CaseDefinition, LiveCurve, LivePlot, schema_with
+from ..base import COMMON_SCHEMA, Case, CaseDefinition, LiveCurve, LivePlot, common, schema_with
 from ...config import Param
 from ...schemes.wcsph import WeaklyCompressible
 from ...boundaries import basin_wall_layers
@@ -29,7 +29,7 @@ from ...particles import FLUID, VIRTUAL, Particles
 from ...reference.hydrostatic import linear_hydrostatic_pressure, tait_density, tait_hydrostatic_pressure
 from . import acceptance as validation
 from . import live
-from ..water import FLUID_SCHEMA, box_walls, fluid_model
+from ..water import FLUID_INTEGRATOR, FLUID_SCHEMA, box_walls, fluid_model
 
 METRIC_WINDOW = 0.5  # s: pressure errors are averaged over the last 0.5 s (the floor pressure rings)
 
@@ -42,13 +42,10 @@ class TankCase(CaseDefinition):
     description = "still water in a 1 m x 1 m open tank, pressure against hydrostatics (paper 4.2)"
     schema = schema_with(
         {
-            "time.t_end": Param(5.0, "Simulated time (the paper: 5 s).", low=0.0, low_open=True, unit="s"),
-            "time.dt": Param("auto", 'Time step; "auto" for the CFL step (the paper: 1e-4 s).',
-                             kind="float_or_auto", low=0.0, low_open=True, unit="s"),
-            "time.integrator": Param("predictor_corrector", "Time integrator (the predictor-corrector: second order, "
-                                     "one rate evaluation per step).",
-                                     choices=("euler", "symplectic_euler", "symplectic", "predictor_corrector")),
-            "output.every": Param(0.5, "Interval between snapshots.", low=0.0, low_open=True, unit="s"),
+            "time.t_end": common("time.t_end", 5.0, "the paper: 5 s"),
+            "time.dt": common("time.dt", "auto", "the paper: 1e-4 s"),
+            "time.integrator": FLUID_INTEGRATOR,
+            "output.every": common("output.every", 0.5),
             "physics.kernel": Param("auto", 'Smoothing kernel; "auto": the cubic spline in 2D, the quintic spline '
                                     'at h = dx in 3D (where water on the cubic spline does not stay at rest).',
                                     choices=("auto",) + COMMON_SCHEMA["physics.kernel"].choices),
@@ -124,8 +121,7 @@ class TankCase(CaseDefinition):
         )
         info = {"dx": dx, "h": h, "h_over_dx": h / dx, "c0": eos.c0, "B": eos.b,
                 "kernel": kernel.name, "support_radius": kernel.radius(h)}
-        return Case(self.name, params, particles, scheme, params["time.t_end"], params["time.dt"],
-                    params["output.every"], (lower, upper), self, info)
+        return Case(self.name, params, particles, scheme, (lower, upper), self, info)
 
     # -- probes and metrics --------------------------------------------------------------------
     probe_every = 0.01

@@ -1,7 +1,8 @@
-"""The outputs of a case's run beyond its own files, as hooks of the time loop
-(:class:`sphlab.io.background.OutputHooks`): beside the solver, a ParaView file per snapshot and
-the animation's frames; at the end, the ParaView series, the case's figures, the animation and
-the report. :func:`sphlab.run` gives these to every run; a bare
+"""The outputs of a case's run beyond its own files, the glue between the time loop and the
+post-processing: as the time loop's output hooks (:class:`sphlab.io.background.OutputHooks`,
+run beside the solver), a ParaView file per snapshot and the animation's frames; at the end, the
+ParaView series, the case's figures, the animation and the report. The runner gives these to
+every run it builds (:func:`sphlab.runner.simulation_for`); a bare
 :class:`~sphlab.simulation.Simulation` writes its snapshots, checkpoints, probes and summary
 only."""
 
@@ -13,22 +14,22 @@ import warnings
 from pathlib import Path
 from typing import Callable
 
-from ..io.background import OutputHooks, side_by_side
-from ..simulation.schedules import snapshot_count
-from .presentation import presentation
+from .io.background import OutputHooks, side_by_side
+from .post.presentation import presentation
+from .simulation import snapshot_count
 
 
 class CaseOutputs(OutputHooks):
-    """ParaView files, figures, animation and report of one run of ``case`` into ``run_dir``
+    """ParaView files, figures, animation and report of one run of ``case``
     (each as the case's ``output.vtk`` and ``output.plots`` ask)."""
 
-    def __init__(self, case, run_dir: Path):
+    def __init__(self, case):
         self.case = case
-        self.run_dir = Path(run_dir)
-        self.snapshots = snapshot_count(case.output_every, case.t_end)  # the animation picks its frames among them
-        self.vtk = bool(case.params.get("output.vtk", False))
-        self.vtk_compression = case.params.get("output.vtk_compression", "none")
-        self.plots = bool(case.params.get("output.plots", False))
+        output = case.output
+        self.snapshots = snapshot_count(output.every, case.t_end)  # the animation picks its frames among them
+        self.vtk = output.vtk
+        self.vtk_compression = output.vtk_compression
+        self.plots = output.plots
         self.presentation = presentation(case.name, case.definition)
         self.animated = self.plots and self.presentation.animated
         self.wants_fields = self.animated
@@ -53,7 +54,7 @@ class CaseOutputs(OutputHooks):
     def on_start(self) -> None:
         if not self.plots:
             return
-        from . import plotting  # noqa: F401  (loads matplotlib, with the Agg backend)
+        from .post import plotting  # noqa: F401  (loads matplotlib, with the Agg backend)
         if self.animated:
             try:
                 self.recorder = self._frame_recorder()
@@ -64,7 +65,7 @@ class CaseOutputs(OutputHooks):
         """The recorder of the animation's frames, drawn as the snapshots are written (cases with
         an animation whose colour scale is known before the run), or None. It draws the
         snapshots that the animation of the whole run shows."""
-        from .animation import ANIMATION_FRAMES, FrameRecorder, animation_limits, frame_pick
+        from .post.animation import ANIMATION_FRAMES, FrameRecorder, animation_limits, frame_pick
         params = dict(self.case.params, case=self.case.name)
         field = self.presentation.field_for(None)
         limits = animation_limits(params, self.case.info, field)
@@ -75,8 +76,9 @@ class CaseOutputs(OutputHooks):
 
     def on_snapshot(self, path: Path, index: int, t: float, fields: dict | None) -> None:
         if self.vtk:
-            from ..io.export import write_vtu
-            self.vtk_written[path.name] = write_vtu(self.run_dir, path, self.vtk_compression)
+            from .io.export import write_vtu
+            run_dir = Path(path).parents[1]  # (the snapshot's run folder: RUN_DIR/snapshots/...)
+            self.vtk_written[path.name] = write_vtu(run_dir, path, self.vtk_compression)
         recorder = self.recorder
         if fields is not None and recorder is not None and self.frames_failed is None and index in recorder.wanted:
             try:
@@ -88,13 +90,13 @@ class CaseOutputs(OutputHooks):
     def after_run(self, run_dir: Path, wait: Callable[[], None], writing: Callable, log: Callable[[str], None]) -> None:
         run_dir = Path(run_dir)
         if self.vtk:
-            from ..io.export import export_vtk
+            from .io.export import export_vtk
             with writing(run_dir / "export"):
                 wait()
                 export_vtk(run_dir, self.vtk_written, self.vtk_compression)
         if not self.report:
             return
-        from .report import after_run, strict, write_animation  # the animation (cases that move) and report.html
+        from .post.report import after_run, strict, write_animation  # the animation (cases that move) and report.html
         recorded = None
         wait()  # (the frames of every snapshot are drawn)
         if self.frames_failed is not None:
