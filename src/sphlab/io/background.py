@@ -51,7 +51,7 @@ def _yield_to_solver() -> None:
 
 class OutputHooks:
     """What a run does beside its own files, filled in by the layer above the time loop
-    (:class:`sphlab.post.outputs.CaseOutputs`: ParaView files, the animation's frames, the
+    (:class:`sphlab.case_outputs.CaseOutputs`: ParaView files, the animation's frames, the
     figures and the report). The base does nothing: a run then writes its snapshots,
     checkpoints, probes and summary only."""
 
