@@ -86,8 +86,8 @@ class LabPage:
         self.message.text = ""
         if all(slot.run is None for slot in self.slots.values()):
             # the comparisons drawn before any run: a run then adds its curves to them, and the
-            # browser lays them out now rather than while the run steps (Chromium spent about a
-            # second of a core building the view and the comparisons as a dam break began)
+            # browser lays them out now rather than while the run steps, when its layout work
+            # would take the run's core (docs/lab.md, "Speed")
             self.comparison_plots.build(case)
 
     def choose_preset(self, preset: str) -> None:

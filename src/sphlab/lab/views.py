@@ -75,10 +75,8 @@ def packed_palette(palette) -> np.ndarray:
 class ParticlePicture:
     """A run's particles drawn here as one RGBA picture of the view's pixels: a square of side dx
     at each particle, coloured by its value on the scale, over the walls (drawn once). The page
-    sends the picture; the browser only puts it on the screen. Measured in headless Chromium on
-    this project's 2-core machine: 7.7 ms of the browser's time a frame for a 560 x 160 picture,
-    against 16.5 ms for 1,225 squares it draws and colours itself (and 40 ms in the full page,
-    where every square's colour went through the browser's colour mapping)."""
+    sends the picture; the browser only puts it on the screen, which costs it less than drawing
+    and colouring the squares itself (docs/lab.md, "Speed")."""
 
     def __init__(self, x_range: tuple[float, float], y_range: tuple[float, float], pixels: tuple[int, int],
                  dx: float, walls: np.ndarray):

@@ -127,8 +127,7 @@ def _watch_stop(sim, event_name: str | None, done: threading.Event) -> None:
 def task_threads() -> None:
     """Give this task's thread the Numba thread count ``SPHLAB_THREADS`` (the local cluster's
     workers have 1: one core per run). Numba's count is per thread, and the heat scheme's loops use
-    it as they find it; without this, two single-core workers ran four threads on two cores and
-    each run took twice as long."""
+    it as they find it, so a worker's run would otherwise take more threads than its core."""
     fixed = os.environ.get("SPHLAB_THREADS", "").strip()
     if fixed.isdigit() and int(fixed) >= 1:
         import numba
