@@ -170,3 +170,40 @@ def test_the_coarse_form_writes_its_probes_figures_and_paraview_files(coarse_run
     box = (x[:, 0] > 0.6635) & (x[:, 0] < 0.8245) & (x[:, 1] > 0) & (x[:, 1] < 1) & (x[:, 2] > 0)  # not the side walls
     assert box.sum() == 3 * 8 * 3  # the box's particles: 3 x 8 x 3 cells at dx = 5 cm
     assert json.loads((run_dir / "summary.json").read_text())["metrics"]["mass_change"] == 0.0
+
+
+def test_the_animation_shows_the_run_from_the_side(coarse_run):
+    """The run's animation, and its first frame as the recorder paints it: seen from the side
+    (x across, z up), the column stands at the far wall 0.55 m high with air above it, and the
+    floor is drawn under the dry part of the tank, where the near side wall, if drawn, would
+    cover everything. Each is checked over a patch of pixels two spacings or more from the
+    water's and the walls' edges (the walls are squares with gaps between them): the share of
+    grey pixels is over 30 % on the floor and none above it."""
+    from matplotlib.colors import to_rgb
+
+    from sphlab.io.run_folder import load_run
+    from sphlab.io.snapshots import list_snapshots, read_snapshot
+    from sphlab.post.animation import FrameRecorder
+    from sphlab.post.plotting import WALL_COLOUR
+
+    run_dir = coarse_run.run_dir
+    assert len(list((run_dir / "plots").glob("animation.*"))) == 1
+    params, summary = load_run(run_dir)
+    t, _, fields = read_snapshot(list_snapshots(run_dir)[0])
+    recorder = FrameRecorder(dict(params, case="dambreak3d"), summary, "speed", (0.0, 3.3))
+    recorder.add(0, t, fields)
+    frame, painter = recorder.pixels[0], recorder._painter
+
+    def patch(image, x, z):
+        (c0, r0), (c1, r1) = painter.to_pixels.transform([[x[0], z[0]], [x[1], z[1]]])
+        rows = slice(painter.height - 1 - int(r1), painter.height - 1 - int(r0))
+        return image[rows, int(c0):int(c1)].reshape(-1, 3).astype(int)
+
+    grey = np.array([round(255 * c) for c in to_rgb(WALL_COLOUR)])
+    grey_share = lambda pixels: float(np.mean(np.max(np.abs(pixels - grey), axis=1) <= 2))  # noqa: E731
+    water = patch(frame, (2.3, 2.9), (0.15, 0.4))
+    assert np.mean(np.any(water != patch(painter.background, (2.3, 2.9), (0.15, 0.4)), axis=1)) > 0.5
+    assert np.array_equal(np.unique(patch(frame, (2.3, 2.9), (0.7, 0.9)), axis=0),
+                          np.unique(patch(painter.background, (2.3, 2.9), (0.7, 0.9)), axis=0))  # air
+    assert grey_share(patch(frame, (1.2, 1.8), (-0.12, -0.03))) > 0.3  # the floor
+    assert grey_share(patch(frame, (1.2, 1.8), (0.2, 0.4))) == 0.0  # no side wall over the dry tank

@@ -372,3 +372,43 @@ def test_a_lab_run_leaves_a_core_to_the_page(monkeypatch):
     assert runs.run_threads() == "1"
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(8)))
     assert runs.run_threads() is None
+
+
+def test_a_3d_run_is_drawn_from_the_side_and_from_above(tmp_path):
+    """The 3D dam break's slot shows two pictures of the same frame: from the side (x across, z
+    up) the column stands at the far wall, 0.55 m high, with air above it; from above (x, y) it
+    covers the tank's width at the far end, and the tank before the box is dry. The walls drawn are
+    those within the water's depth: the floor in the side view, not the near side wall (which would
+    cover it), and the side walls from above, not the floor. Each check is at a pixel a particle
+    spacing or more from an edge, so that a square's rounding to the pixel grid cannot decide it."""
+    from bokeh.models import Column
+
+    from sphlab.lab.views import WALL_RGBA, Slot
+
+    case = load_case("dambreak3d", {"geometry.dx": 0.05, "time.t_end": 0.002, "output.plots": False,
+                                     "output.vtk": False})
+    run = LabRuns(tmp_path / "lab").start(case, "speed")
+    slot = Slot("A", Column())
+    slot.attach(run)
+    run.join(300)
+    assert run.outcome == "finished", run.message
+    slot.update()
+    side, top = slot.pictures
+    assert (side.axes, top.axes) == ((0, 2), (0, 1))
+    names = [s.name for s in slot.sources]
+    assert names == ["particles-A", "particles-A-top"]
+
+    def pixel(picture, source, across, up):
+        image = source.data["image"][0]
+        return int(image[int((up - picture.y0) * picture.sy), int((across - picture.x0) * picture.sx)])
+
+    side_src, top_src = slot.sources
+    water = pixel(side, side_src, 2.6, 0.3)
+    assert water not in (0, WALL_RGBA)  # the column, coloured by speed
+    assert pixel(side, side_src, 2.6, 0.8) == 0  # air above it
+    assert pixel(side, side_src, 1.5, -0.06) == WALL_RGBA  # the floor, under the dry part of the tank
+    assert pixel(side, side_src, 1.5, 0.3) == 0  # no side wall over the dry part
+    assert pixel(top, top_src, 2.6, 0.5) not in (0, WALL_RGBA)  # the column from above
+    assert pixel(top, top_src, 1.5, 0.5) == 0  # dry: no floor drawn under it
+    assert pixel(top, top_src, 1.5, -0.06) == WALL_RGBA  # a side wall
+    assert pixel(top, top_src, 0.74, 0.5) == WALL_RGBA  # the box

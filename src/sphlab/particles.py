@@ -88,3 +88,22 @@ class Particles:
     def arrays(self) -> dict[str, np.ndarray]:
         """All fields by name (views, not copies)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def seen_from(x: np.ndarray, fluid: np.ndarray, axes: tuple[int, int], dx: float) -> np.ndarray:
+    """The particles a view of a 3D run draws with the coordinates ``axes`` across and up, ordered
+    from the far side to the near one (the nearest painted last): every fluid particle, and the
+    walls whose depth (the coordinate the view looks along) lies within the fluid's, so that the
+    near side wall does not hide a view from the side, nor the floor a view from above. In 2D:
+    every particle, in order."""
+    if x.shape[1] == 2:
+        return np.arange(len(x))
+    across, up = axes
+    # the viewer on the side that across x up points to (from the side, y < 0; from above, z > 0)
+    depth = x[:, 3 - across - up] * (1.0 if (up - across) % 3 == 1 else -1.0)  # grows towards the viewer
+    if np.any(fluid):
+        lo, hi = depth[fluid].min() - 0.5 * dx, depth[fluid].max() + 0.5 * dx
+        shown = np.flatnonzero(fluid | ((depth >= lo) & (depth <= hi)))
+    else:
+        shown = np.arange(len(x))
+    return shown[np.argsort(depth[shown], kind="stable")]

@@ -14,7 +14,7 @@ from bokeh.models import ColorBar, ColumnDataSource, CustomJS, Div, LinearColorM
 from bokeh.palettes import Inferno256, Plasma256, Viridis256
 from bokeh.plotting import figure
 
-from ..particles import FLUID
+from ..particles import FLUID, seen_from
 from .runs import LabRun
 
 STATUS_INTERVAL_S = 0.5
@@ -79,7 +79,8 @@ class ParticlePicture:
     and colouring the squares itself (docs/lab.md, "Speed")."""
 
     def __init__(self, x_range: tuple[float, float], y_range: tuple[float, float], pixels: tuple[int, int],
-                 dx: float, walls: np.ndarray):
+                 dx: float, walls: np.ndarray, axes: tuple[int, int] = (0, 1)):
+        self.axes = axes  # the coordinates drawn across and up (in 3D: (0, 2) from the side, (0, 1) from above)
         self.x0, self.y0 = x_range[0], y_range[0]
         self.width, self.height = pixels
         self.sx = self.width / (x_range[1] - x_range[0])
@@ -92,8 +93,9 @@ class ParticlePicture:
 
     def paint(self, picture: np.ndarray, x: np.ndarray, colour) -> None:
         """Squares of side dx centred on ``x`` (row 0 at the bottom, as Bokeh draws a picture)."""
-        ix = np.floor((x[:, 0] - 0.5 * self.dx - self.x0) * self.sx).astype(np.int64)
-        iy = np.floor((x[:, 1] - 0.5 * self.dx - self.y0) * self.sy).astype(np.int64)
+        across, up = self.axes
+        ix = np.floor((x[:, across] - 0.5 * self.dx - self.x0) * self.sx).astype(np.int64)
+        iy = np.floor((x[:, up] - 0.5 * self.dx - self.y0) * self.sy).astype(np.int64)
         for oy in range(self.side_y):
             rows = np.clip(iy + oy, 0, self.height - 1)
             for ox in range(self.side_x):
@@ -109,6 +111,12 @@ class ParticlePicture:
         return picture
 
 
+def views_of(dim: int) -> list[tuple[str, tuple[int, int]]]:
+    """A run's views, each a name suffix and the coordinates drawn across and up: in 2D the plane;
+    in 3D from the side (x across, z up: the plane of the 2D cases) and from above (x, y)."""
+    return [("", (0, 1))] if dim == 2 else [("", (0, 2)), ("-top", (0, 1))]
+
+
 @dataclass
 class Slot:
     """One of the page's two run places, "A" and "B": what it shows of its run, and how it draws it."""
@@ -121,8 +129,8 @@ class Slot:
     scale: tuple[float, float] | None = None  # the colour scale shown
     curves_drawn: list | None = None  # the comparison curves drawn last (a frame keeps them until new ones come)
     shown_outcome: str = ""
-    particles: ColumnDataSource = field(default_factory=lambda: ColumnDataSource(dict(image=[])))
-    picture: ParticlePicture | None = None
+    pictures: list = field(default_factory=list)  # per view: its ParticlePicture ...
+    sources: list = field(default_factory=list)  # ... and the picture the browser shows
     drawn: int = 0  # particles in the picture shown
     frames_sent: int = 0  # frames sent to the browser
     mapper: LinearColorMapper | None = None  # of the colour bar
@@ -134,8 +142,8 @@ class Slot:
     curves: list = field(default_factory=list)  # per comparison: (the run's source, the moving reference's)
 
     def attach(self, run: LabRun) -> None:
-        """The view of ``run`` here: its particles (walls in grey, fixed), its status line,
-        its results when it ends."""
+        """The view of ``run`` here (in 3D two: from the side and from above): its particles (walls
+        in grey, fixed), its status line, its results when it ends."""
         case = run.case
         p = case.particles
         self.run, self.last_seq, self.shown_outcome, self.scale, self.last_status = run, 0, "", None, 0.0
@@ -145,24 +153,34 @@ class Slot:
         pad = 2.0 * dx
         width = VIEW_WIDTH
         span = upper - lower + 2 * pad
-        height = int(max(160, min(520, width * span[1] / span[0])))
-        # the view is a bare plot (no axes, grid, title or tools to lay out again at each frame:
-        # in the browser that layout costs more than drawing the particles) showing a picture
-        # drawn here (:class:`ParticlePicture`); its colour bar is a plot of its own, redrawn
-        # only when the scale changes
-        fig = figure(width=width, height=height, x_range=Range1d(lower[0] - pad, upper[0] + pad),
-                     y_range=Range1d(lower[1] - pad, upper[1] + pad), toolbar_location=None, outline_line_color=None,
-                     tools="", name=f"view-{self.name}", css_classes=[f"view-{self.name}"], min_border=4)
-        fig.axis.visible = False
-        fig.grid.visible = False
+        walls = p.kind != FLUID
+        self.pictures, self.sources = [], []
+        figures = []
+        for suffix, (across, up) in views_of(p.dim):
+            height = int(max(160, min(520, width * span[up] / span[across])))
+            x_range = (lower[across] - pad, upper[across] + pad)
+            y_range = (lower[up] - pad, upper[up] + pad)
+            # the view is a bare plot (no axes, grid, title or tools to lay out again at each
+            # frame: in the browser that layout costs more than drawing the particles) showing a
+            # picture drawn here (:class:`ParticlePicture`); its colour bar is a plot of its own,
+            # redrawn only when the scale changes
+            fig = figure(width=width, height=height, x_range=Range1d(*x_range), y_range=Range1d(*y_range),
+                         toolbar_location=None, outline_line_color=None, tools="", name=f"view-{self.name}{suffix}",
+                         css_classes=[f"view-{self.name}{suffix}"], min_border=4)
+            fig.axis.visible = False
+            fig.grid.visible = False
+            shown = seen_from(p.x, ~walls, (across, up), dx)
+            picture = ParticlePicture(x_range, y_range, (width - 8, height - 8), dx, p.x[shown[walls[shown]]],
+                                      (across, up))
+            source = ColumnDataSource(dict(image=[picture.background]), name=f"particles-{self.name}{suffix}")
+            fig.image_rgba(image="image", x=x_range[0], y=y_range[0], dw=x_range[1] - x_range[0],
+                           dh=y_range[1] - y_range[0], source=source)
+            self.pictures.append(picture)
+            self.sources.append(source)
+            figures.append(fig)
         label = run.fields[run.field][0]
         self.mapper = LinearColorMapper(palette=PALETTES.get(run.field, Viridis256), low=0.0, high=1.0)
         self.palette = packed_palette(PALETTES.get(run.field, Viridis256))
-        x_range, y_range = (lower[0] - pad, upper[0] + pad), (lower[1] - pad, upper[1] + pad)
-        self.picture = ParticlePicture(x_range, y_range, (width - 8, height - 8), dx, p.x[p.kind != FLUID])
-        self.particles = ColumnDataSource(dict(image=[self.picture.background]), name=f"particles-{self.name}")
-        fig.image_rgba(image="image", x=x_range[0], y=y_range[0], dw=x_range[1] - x_range[0],
-                       dh=y_range[1] - y_range[0], source=self.particles)
         bar = figure(width=width, height=62, toolbar_location=None, tools="", min_border=0, outline_line_color=None,
                      x_range=Range1d(0, 1), y_range=Range1d(0, 1), frame_height=1)
         bar.axis.visible = False
@@ -171,15 +189,17 @@ class Slot:
                             width=width - 120, title_standoff=4, padding=4)
         self.shown_field = run.field
         bar.add_layout(self.bar, "below")
-        span_text = f"{span[0]:.3g} m x {span[1]:.3g} m"
+        span_text = " x ".join(f"{s:.3g}" for s in span) + " m"
         window_key = f"{self.name}:{run.name}"
         fps = Div(text=f"view {self.name}: waiting for frames", name=f"fps-{self.name}", styles={"color": "#555"},
                   width=width, height=20)
-        self.particles.js_on_change("data", CustomJS(args=dict(fps=fps, slot=window_key), code=FPS_JS))
+        self.sources[0].js_on_change("data", CustomJS(args=dict(fps=fps, slot=window_key), code=FPS_JS))
         self.status = Div(text="starting ...", name=f"status-{self.name}", width=width, height=20)
         self.results = Div(text="", name=f"results-{self.name}", width=width)
-        title = Div(text=f"<b>run {self.name}</b>: {html.escape(run.name)} ({span_text})", width=width, height=20)
-        self.holder.children = [title, self.status, fig, bar, fps, self.results]
+        views = " (from the side, then from above)" if p.dim == 3 else ""
+        title = Div(text=f"<b>run {self.name}</b>: {html.escape(run.name)} ({span_text}){views}", width=width,
+                    height=20)
+        self.holder.children = [title, self.status, *figures, bar, fps, self.results]
 
     def update(self) -> bool:
         """Draw the newest frame of the run, its status, and its results once it has ended; True
@@ -197,7 +217,8 @@ class Slot:
             if scale is not None:
                 self.scale = scale
                 self.mapper.update(low=scale[0], high=scale[1])
-            self.particles.data = dict(image=[self.picture.draw(frame.x, frame.value, self.scale, self.palette)])
+            for picture, source in zip(self.pictures, self.sources):
+                source.data = dict(image=[picture.draw(frame.x, frame.value, self.scale, self.palette)])
             self.drawn = len(frame.value)
             self.frames_sent += 1
         if frame is not None and frame.curves is not None and frame.curves is not self.curves_drawn:

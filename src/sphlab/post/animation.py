@@ -18,7 +18,7 @@ from ..io.run_folder import ANIMATION_NAME, load_run, snapshot_times
 from ..io.snapshots import read_snapshot
 from ..particles import FLUID
 from .plotting import (colour_bar_extend, colour_limits, default_field, field_label, field_values, frame_limits,
-                       scatter_particles, spacing)
+                       scatter_particles, side_view, spacing)
 from .presentation import presentation
 
 ANIMATION_FRAMES = 30  # frames of the animation a run writes
@@ -104,7 +104,9 @@ class FrameRecorder:
         return f"{self.case}: {field_label(self.field)}, t = {t:.3f} s"
 
     def add(self, index: int, t: float, fields: dict) -> None:
-        """Draw the frame of snapshot ``index`` (time ``t``, its arrays ``fields``)."""
+        """Draw the frame of snapshot ``index`` (time ``t``, its arrays ``fields``; a 3D run's
+        seen from the side, :func:`~sphlab.post.plotting.side_view`)."""
+        fields = side_view(fields, spacing(self.summary, fields["x"][fields["kind"] == FLUID]))
         if self._painter is None:
             self._setup(t, fields)
         fl = fields["kind"] == FLUID
@@ -152,6 +154,9 @@ def particle_panel(params: dict, summary: dict, fields: dict, field: str, limits
     cmap = "inferno" if field == "T" else "plasma" if field == "speed" else "viridis"
     sc = scatter_particles(ax, fields, field, field_label(field), cmap=cmap, vmin=limits[0], vmax=limits[1], dx=dx,
                            marker=presentation(case).marker, cax=cax)
+    if "axis_names" in fields:  # a 3D run's side view
+        ax.set_xlabel(f"{fields['axis_names'][0]} (m)")
+        ax.set_ylabel(f"{fields['axis_names'][1]} (m)")
     title_artist = ax.set_title(title, y=1.0)
     colour = title_artist.get_color()
     sc.set_visible(False)  # painted by the painter, over the background drawn here

@@ -26,7 +26,7 @@ from ..config import CaseError  # noqa: E402
 from ..io.atomic import atomic_path  # noqa: E402
 from ..io.run_folder import load_run, snapshot_times  # noqa: E402
 from ..io.snapshots import read_snapshot  # noqa: E402
-from ..particles import FLUID  # noqa: E402
+from ..particles import FLUID, seen_from  # noqa: E402
 from .presentation import presentation  # noqa: E402
 
 DPI = 120
@@ -178,6 +178,21 @@ def scatter_particles(ax, fields, field: str, label: str, cmap="viridis", vmin=N
         sc.set_sizes([area])
         walls.set_sizes([area])
     return sc
+
+
+def side_view(fields: dict[str, np.ndarray], dx: float) -> dict[str, np.ndarray]:
+    """A 3D snapshot's arrays as a view from the side draws them (x across, z up: the plane of the
+    2D cases; :func:`seen_from`); the velocity keeps its three components. A 2D snapshot as it is."""
+    x = fields["x"]
+    if x.shape[1] == 2:
+        return fields
+    shown = seen_from(x, fields["kind"] == FLUID, (0, 2), dx)
+    rows = len(x)
+    view = {k: (v[shown] if isinstance(v, np.ndarray) and v.ndim >= 1 and len(v) == rows else v)
+            for k, v in fields.items()}
+    view["x"] = x[shown][:, [0, 2]]
+    view["axis_names"] = np.array(["x", "z"])  # (the panel's axis labels)
+    return view
 
 
 def frame_limits(params: dict, case: str, x: np.ndarray, dx: float):

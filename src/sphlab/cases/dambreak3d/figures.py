@@ -90,7 +90,7 @@ def view_figure(run_dir: Path) -> list[Path]:
     if not len(times):
         return []
     wanted = [t for t in VIEW_TIMES if t <= times[-1] + 1e-9] or [float(times[-1])]
-    v_max = math.sqrt(2.0 * params["physics.gravity"] * params["geometry.column_height"])
+    v_max = speed_scale(params, {}, "speed")[1]
     tank = (params["geometry.tank_length"], params["geometry.tank_width"], params["geometry.tank_height"])
     box = ((params["geometry.box_x"], params["geometry.box_y"], 0.0),
            (params["geometry.box_length"], params["geometry.box_width"], params["geometry.box_height"]))
@@ -121,5 +121,13 @@ def view_figure(run_dir: Path) -> list[Path]:
     return [save_png(fig, run_dir / "plots" / "view3d.png")]
 
 
+def speed_scale(params: dict, info: dict, field: str) -> tuple[float, float] | None:
+    """The animation's colour scale for the speed, known before the run (that of the 3D view):
+    0 to sqrt(2 g H), the speed of a free fall from the column's height H."""
+    if field != "speed":
+        return None
+    return 0.0, math.sqrt(2.0 * params["physics.gravity"] * params["geometry.column_height"])
+
+
 PRESENTATION = Presentation(figures=figures, figure_parts=(signals_figure, view_figure), default_field="speed",
-                            marker="o", animated=False, captions=CAPTIONS)
+                            marker="o", animated=True, captions=CAPTIONS, animation_limits=speed_scale)
