@@ -837,14 +837,21 @@ def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else():
     scheme.prepare(particles)
     scheme.evaluate(particles, moments_only=True)  # (loads the compiled kernels and their threads)
     prm, w, s = scheme.params, scheme.work, scheme.state
-    n_fluid, _, nx, nxy = call_with_literals(sort.sort_particles_into, (5,), scheme.own_arrays(particles), s, w,
-                                             scheme.grid_shape, prm, 2, True)
+    n_fluid, n_wall, nx, nxy = call_with_literals(sort.sort_particles_into, (5,), scheme.own_arrays(particles), s,
+                                                  w, scheme.grid_shape, prm, 2, True)
     radius = prm.support_radius * (1.0 + prm.skin)
     d2 = ((s.x[:, None, :] - s.x[None, :, :]) ** 2).sum(axis=2)
+    assert n_wall > 0
     for skip_kind in (-1, VIRTUAL):
-        pairs = call_with_literals(pairs_module.build_pairs, (12,), s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm,
-                                   skip_kind, w.fluid_list, n_fluid, w.pair_start, np.zeros(0, np.uint32), 2)
-        assert w.pair_start[n_fluid] <= len(pairs)
+        pairs = call_with_literals(pairs_module.build_pairs, (14,), s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm,
+                                   skip_kind, w.fluid_list, n_fluid, w.wall_list, n_wall, w.pair_start,
+                                   np.zeros(0, np.uint32), 2)
+        assert w.pair_start[n_fluid + n_wall] <= len(pairs)
+        for j in range(n_wall):  # a dummy wall particle's list: its fluid neighbours
+            a = w.wall_list[j]
+            listed = pairs[w.pair_start[n_fluid + j]:w.pair_start[n_fluid + j + 1]].astype(np.int64)
+            expected = np.flatnonzero((d2[a] < radius * radius) & (s.kind == FLUID))
+            assert len(set(listed)) == len(listed) and set(listed) == set(expected), f"wall particle {a}"
         for i in range(n_fluid):
             a = w.fluid_list[i]
             listed = pairs[w.pair_start[i]:w.pair_start[i + 1]].astype(np.int64)

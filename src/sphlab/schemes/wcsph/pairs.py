@@ -3,10 +3,11 @@ lists with their skin (Verlet 1967).
 
 Each fluid particle has a pair list: the particles within the support and a skin
 (:data:`~.params.NEIGHBOUR_SKIN`), built with the sort and kept, with the order, until some
-fluid particle has moved half the skin. A call (a resumed run's first one too) starts from the
-lists and order of the latest build, so the sums run over the same pairs in the same order
-however the steps are split. The wall, fluid-moment and Lennard-Jones loops walk the block of
-cells instead (:func:`neighbours_in_support`).
+fluid particle has moved half the skin; each dummy wall particle with fluid near has one of its
+fluid neighbours. A call (a resumed run's first one too) starts from the lists and order of the
+latest build, so the sums run over the same pairs in the same order however the steps are split.
+The fluid-moment and Lennard-Jones loops walk the block of cells instead
+(:func:`neighbours_in_support`).
 """
 
 from __future__ import annotations
@@ -63,11 +64,12 @@ def near_buffer(near, most_in_cell, n, dim):
 
 
 @jit(inline=True)
-def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, pairs, k0, k1, write, dim):
-    """The pair list of particle ``a``: the particles within ``sqrt(r2_list)`` of it (not itself,
-    not of kind ``skip_kind``; -1: none), in the order of the block walk; returns their count and,
-    with ``write``, writes them to ``pairs[k0:k1]`` (never beyond ``k1``). Counting and writing
-    are the same code, so that the counts and the lists agree to the last pair."""
+def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, pairs, k0, k1, write, dim):
+    """The pair list of particle ``a``: the particles within ``sqrt(r2_list)`` of it (not itself;
+    only of kind ``only_kind`` and not of kind ``skip_kind``; -1: any, none), in the order of the
+    block walk; returns their count and, with ``write``, writes them to ``pairs[k0:k1]`` (never
+    beyond ``k1``). Counting and writing are the same code, so that the counts and the lists agree
+    to the last pair."""
     count = 0
     x_a = load(x, a, dim)
     self_b = np.uint64(a)
@@ -76,6 +78,8 @@ def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, pairs,
         for b in range(np.uint64(lo), np.uint64(hi)):
             r_ab = sub(x_a, load(x, b, dim))
             keep = (dot(r_ab, r_ab) < r2_list) & (b != self_b)
+            if only_kind >= 0:
+                keep = keep & (kind[b] == only_kind)
             if skip_kind >= 0:
                 keep = keep & (kind[b] != skip_kind)
             if write and keep and k0 + count < k1:
@@ -85,37 +89,68 @@ def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, pairs,
 
 
 @jit(parallel=True)
-def count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim):
-    """The length of each fluid particle's pair list, in ``pair_start[1:]``."""
-    for i in prange(n_fluid):
-        pair_start[i + 1] = list_pairs(x, fluid_list[i], kind, cell, cell_start, nx, nxy, r2_list, skip_kind, pairs,
-                                       0, 0, False, dim)
+def count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, members, n_members, first,
+                pair_start, pairs, dim):
+    """The length of the pair list of each particle ``members[i]``, in ``pair_start[first + i + 1]``."""
+    for i in prange(n_members):
+        pair_start[first + i + 1] = list_pairs(x, members[i], kind, cell, cell_start, nx, nxy, r2_list, only_kind,
+                                               skip_kind, pairs, 0, 0, False, dim)
 
 
 @jit(parallel=True)
-def fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim):
-    """Each fluid particle's pair list, at its place ``pairs[pair_start[i]:pair_start[i + 1]]``."""
-    for i in prange(n_fluid):
-        list_pairs(x, fluid_list[i], kind, cell, cell_start, nx, nxy, r2_list, skip_kind, pairs, pair_start[i],
-                   pair_start[i + 1], True, dim)
+def fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, members, n_members, first,
+               pair_start, pairs, dim):
+    """The pair list of each particle ``members[i]``, at its place
+    ``pairs[pair_start[first + i]:pair_start[first + i + 1]]``."""
+    for i in prange(n_members):
+        list_pairs(x, members[i], kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, pairs,
+                   pair_start[first + i], pair_start[first + i + 1], True, dim)
 
 
 @jit()
-def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim):
-    """The pair lists of the fluid particles of the sorted state (positions ``x``): every particle
-    within (1 + skin) support radii. Returns ``pairs``, or a longer array where it is too short
-    for them. (The one pair-list builder: count, running sum, fill.)"""
+def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, n_fluid, wall_list, n_wall,
+                pair_start, pairs, dim):
+    """The pair lists of the sorted state (positions ``x``), every particle within (1 + skin)
+    support radii: of each fluid particle ``fluid_list[i]`` (not of kind ``skip_kind``), at
+    ``pair_start[i]``; then of each dummy wall particle ``wall_list[j]`` (its fluid neighbours
+    only: the wall pass sums over them), at ``pair_start[n_fluid + j]``. Returns ``pairs``, or a
+    longer array where it is too short for them. (The one pair-list builder: count, running sum,
+    fill.)"""
     radius = prm.support_radius * (1.0 + prm.skin)
     r2_list = radius * radius
-    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim)
+    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, -1, skip_kind, fluid_list, n_fluid, 0, pair_start,
+                pairs, dim)
+    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, FLUID, -1, wall_list, n_wall, n_fluid, pair_start,
+                pairs, dim)
     pair_start[0] = 0
-    for i in range(n_fluid):
+    for i in range(n_fluid + n_wall):
         pair_start[i + 1] += pair_start[i]
-    need = pair_start[n_fluid]
+    need = pair_start[n_fluid + n_wall]
     if need > pairs.shape[0]:
         pairs = np.empty(need + need // 8, pairs.dtype)
-    fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, skip_kind, fluid_list, n_fluid, pair_start, pairs, dim)
+    fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, -1, skip_kind, fluid_list, n_fluid, 0, pair_start, pairs,
+               dim)
+    fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, FLUID, -1, wall_list, n_wall, n_fluid, pair_start, pairs,
+               dim)
     return pairs
+
+
+@jit(inline=True)
+def listed_in_support(x, a, pairs, lo, hi, support2, near, dim):
+    """The entries of the pair list ``pairs[lo:hi]`` of particle ``a`` within the support (not at
+    its very position), in the list's order, written to ``near``; returns their count. The list
+    holds every candidate of the block walk that can come within the support before the lists are
+    built again, in the walk's order, so these are the neighbours :func:`neighbours_in_support`
+    would give, in its order. Filtered with no branch that depends on the entry (see there)."""
+    count = 0
+    x_a = load(x, a, dim)
+    for k in range(lo, hi):
+        b = np.uint64(pairs[k])
+        r_ab = sub(x_a, load(x, b, dim))
+        r2 = dot(r_ab, r_ab)
+        near[count] = b
+        count += 1 if (r2 < support2) & (r2 != 0.0) else 0
+    return count
 
 
 @jit()
@@ -169,7 +204,7 @@ def sort_as_built(own, dst, w, grid, prm, x_build, skip_kind, pairs, dim):
         for d in range(dim):
             w.x_build[k, d] = x_build[a, d]
     pairs = build_pairs(w.x_build, dst.kind, dst.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
-                        w.pair_start, pairs, dim)
+                        w.wall_list, n_wall, w.pair_start, pairs, dim)
     return n_fluid, n_wall, nx, nxy, pairs
 
 
@@ -185,7 +220,7 @@ def ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs, n_fluid, n_wall, nx
         s, s2 = s2, s
         w.x_build[:, :] = s.x
         pairs = build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
-                            w.pair_start, pairs, dim)
+                            w.wall_list, n_wall, w.pair_start, pairs, dim)
         return s, s2, n_fluid, n_wall, nx, nxy, pairs, 1
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     refresh_state(s.rho, s.p, s.m, s.kind, w.p_rho2, w.volume, prm, clamp)

@@ -30,16 +30,17 @@ from ...physics.free_surface import div_r_ab
 from ...physics.momentum import cspm_pressure_acceleration, momentum_ab
 from ...physics.viscosity import monaghan_pi_ab, morris_viscosity_ab
 from ...vectors import add, dot, load, load_matrix, scale, store, sub, zero_matrix, zeros
-from .pairs import near_buffer, neighbours_in_support
+from .pairs import listed_in_support, near_buffer, neighbours_in_support
 from .params import TERM_CSPM, TERM_DENSITY_DIFFUSION, TERM_LENNARD_JONES, TERM_VISCOSITY, gravity
 
 
 @jit(parallel=True, vectorise=True)
-def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, prm, wall_list, n_wall,
-                       p_rho2, volume, near, dim):
+def wall_pressure_pass(x, rho, p, m, kernel, prm, wall_list, n_wall, n_fluid, pair_start, pairs, p_rho2, volume,
+                       near, dim):
     """Pressure and density of the dummy wall particles that have fluid near (Adami, Hu & Adams
-    2012, eq. 27, and the Tait equation solved for rho): a gather over fluid neighbours only,
-    so each wall particle can write its own values at once."""
+    2012, eq. 27, and the Tait equation solved for rho): a gather over fluid neighbours only (the
+    wall particle's pair list, :func:`~.pairs.build_pairs`), so each wall particle can write its
+    own values at once."""
     literally(kernel)
     literally(dim)
     h = prm.h
@@ -49,7 +50,8 @@ def wall_pressure_pass(x, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, pr
         a = wall_list[i]
         x_a = load(x, a, dim)
         row = near[numba.get_thread_id()]
-        count = neighbours_in_support(x, a, kind, cell, cell_start, nx, nxy, support2, FLUID, -1, False, row, dim)
+        count = listed_in_support(x, a, pairs, np.uint64(pair_start[n_fluid + i]),
+                                  np.uint64(pair_start[n_fluid + i + 1]), support2, row, dim)
         sum_w = 0.0
         sum_pw = 0.0
         sum_rgw = 0.0
@@ -216,6 +218,23 @@ def rate_sums(pairs, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, t
     return drho_a, de_a, acc_a, q_a
 
 
+@jit(inline=True)
+def particle_sums(listed, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, terms, prm, hydro_factor, acc_a,
+                  use_cspm, cspm_inv, dim):
+    """The sums of :func:`rate_sums` over ``listed[lo:hi]``, and with ``use_cspm`` the CSPM pressure
+    gradient (eq. 4) added to the acceleration. Returns (drho, de, acc_a)."""
+    # two copies of the pair loop, each with its CSPM choice fixed, so that each vectorises
+    # (a loop with the choice inside it is slower even where no particle uses CSPM)
+    if use_cspm:
+        drho_a, de_a, acc_a, q_a = rate_sums(listed, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume, kernel,
+                                             terms, prm, hydro_factor, acc_a, True, dim)
+        acc_a = add(acc_a, cspm_pressure_acceleration(load_matrix(cspm_inv, a, dim), q_a, rho[a]))
+    else:
+        drho_a, de_a, acc_a, q_a = rate_sums(listed, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume, kernel,
+                                             terms, prm, hydro_factor, acc_a, False, dim)
+    return drho_a, de_a, acc_a
+
+
 RATES_CHUNK = 64
 """Fluid particles per call of :func:`fluid_rates_of` in :func:`rates_pass`: the call's cost
 (its arrays passed one by one) is then shared by many particles."""
@@ -250,16 +269,15 @@ def fluid_particle_rates(i, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, ke
             acc_a = add(acc_a, scale(lennard_jones_ab(np.sqrt(dot(r_ab, r_ab)), prm.lj_d, prm.lj_r0), r_ab))
     lo = np.uint64(pair_start[i])
     hi = np.uint64(pair_start[i + 1])
-    # two copies of the pair loop, each with its CSPM choice fixed, so that each vectorises
-    # (a loop with the choice inside it is slower even where no particle uses CSPM)
-    if use_cspm:
-        drho_a, de_a, acc_a, q_a = rate_sums(pairs, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume, kernel,
-                                             terms, prm, hydro_factor, acc_a, True, dim)
-        # eq. (4) with the CSPM pressure gradient
-        acc_a = add(acc_a, cspm_pressure_acceleration(load_matrix(cspm_inv, a, dim), q_a, rho[a]))
+    if dim == 3:
+        # a 3D list holds 1.15^3 = 1.5 times the pairs of the support (2D: 1.15^2): the sums run
+        # over the pairs within it, filtered first (in 2D over the whole list, as its bits always did)
+        count = listed_in_support(x, a, pairs, lo, hi, support2, near, dim)
+        drho_a, de_a, acc_a = particle_sums(near, np.uint64(0), np.uint64(count), a, x, v, rho, p, m, kind, p_rho2,
+                                            volume, kernel, terms, prm, hydro_factor, acc_a, use_cspm, cspm_inv, dim)
     else:
-        drho_a, de_a, acc_a, q_a = rate_sums(pairs, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume, kernel,
-                                             terms, prm, hydro_factor, acc_a, False, dim)
+        drho_a, de_a, acc_a = particle_sums(pairs, lo, hi, a, x, v, rho, p, m, kind, p_rho2, volume, kernel, terms,
+                                            prm, hydro_factor, acc_a, use_cspm, cspm_inv, dim)
     acc_a = add(acc_a, gravity(prm, dim))  # gravity, eq. (4)
     drho[a] = drho_a
     store(acc, a, acc_a)
@@ -295,8 +313,8 @@ def evaluate(s, w, n_fluid, n_wall, nx, nxy, kernel, terms, prm, planes, pairs, 
     literally(dim)
     near = near_buffer(w.near, w.most_in_cell, s.x.shape[0], dim)
     if n_wall > 0:
-        wall_pressure_pass(s.x, s.rho, s.p, s.m, s.kind, s.cell, w.cell_start, nx, nxy, kernel, prm, w.wall_list,
-                           n_wall, w.p_rho2, w.volume, near, dim)
+        wall_pressure_pass(s.x, s.rho, s.p, s.m, kernel, prm, w.wall_list, n_wall, n_fluid, w.pair_start, pairs,
+                           w.p_rho2, w.volume, near, dim)
     if prm.fluid_pass:
         fluid_moments_pass(s.x, w.volume, s.m, s.kind, s.cell, w.cell_start, nx, nxy, kernel, prm, w.fluid_list,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near, dim)

@@ -71,7 +71,8 @@ class Work(NamedTuple):
     most_in_cell: np.ndarray  # (1,) the most particles in one cell (bounds a block's candidates)
     grid_cell: np.ndarray  # (n, dim) the cell of each particle along each axis of the whole grid, before the sort
     x_build: np.ndarray  # (n, dim) positions (in cell order) at which the pair lists were built
-    pair_start: np.ndarray  # (n + 1,) fluid particle i's pairs are pairs[pair_start[i]:pair_start[i + 1]]
+    pair_start: np.ndarray  # (n + 1,) fluid particle i's pairs are pairs[pair_start[i]:pair_start[i + 1]],
+    # then wall particle j's (wall_list[j]) at pair_start[n_fluid + j]
     kept: np.ndarray  # (5,) 1 if the latest time loop's sorted state and lists are still those of these arrays
     # (no sort since), then its list lengths and window strides: n_fluid, n_wall, nx, nxy (:func:`~.pairs.kept_state`)
 
