@@ -301,3 +301,20 @@ def test_resume_refuses_what_it_cannot_continue(tmp_path, capsys, monkeypatch):
     toml.write_text(toml.read_text().replace("T_top = 100.0", "T_top = 50.0"))
     code, _, err = run_cli(["resume", stopped], capsys)
     assert code == 2 and "differs from the case of checkpoint" in err
+
+
+def test_a_3d_divergence_names_each_particle_by_its_three_coordinates():
+    """The divergence message of a 3D run gives the particles' x, y and z (a 2D run's x and y):
+    on the 3D tank with one fluid particle's density set far outside the band, the guard finds
+    it and the message places it where it is."""
+    import sphlab
+    from sphlab.simulation.guard import describe_divergence, find_divergence
+    case = sphlab.load_case("tank", {"geometry.dim": 3, "geometry.np": 6})
+    p = case.particles
+    k = int(np.flatnonzero(p.kind == 0)[5])
+    p.rho[k] = 3000.0
+    what, where = find_divergence(p, case.domain, case.scheme.density_band)
+    assert what.startswith("density outside") and list(where) == [k]
+    message = describe_divergence(p, what, where, 7, 0.01, "")
+    x, y, z = p.x[k]
+    assert f"id {p.id[k]} at ({x:.4g}, {y:.4g}, {z:.4g}) m" in message, message

@@ -47,7 +47,7 @@ def describe_divergence(particles: Particles, what: str, where: np.ndarray, step
         note = ""
         if not np.all(np.isfinite(x)) and before is not None:
             x, note = before["x"][i], " (last finite position)"
-        shown.append(f"id {p.id[i]} at ({x[0]:.4g}, {x[1]:.4g}) m{note}")
+        shown.append(f"id {p.id[i]} at ({', '.join(f'{c:.4g}' for c in x)}) m{note}")
     more = f" and {len(where) - 3} more" if len(where) > 3 else ""
     return (f"run diverged at step {steps}, t = {t:.6g} s: {what} "
             f"({', '.join(shown)}{more}). {hint}").strip()

@@ -27,6 +27,7 @@ Every 1 ms of simulated time into ``probes/heights.csv`` and ``probes/pressures.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -110,6 +111,9 @@ class DamBreak3DCase(CaseDefinition):
                                 low=0.0, low_open=True, unit="m/s"),
             "physics.artificial_viscosity.alpha": Param(0.02, "Monaghan artificial viscosity alpha (paper eq. 8).",
                                                         low=0.0),
+            # the splash over the box throws thin sheets of water whose density falls as they
+            # stretch: a state of the flow, not a divergence, as in the 2D dam break's paper preset
+            "check.density_band": replace(FLUID_SCHEMA["check.density_band"], default=0.6),
         },
     )
 
