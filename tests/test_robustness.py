@@ -258,25 +258,31 @@ def test_checkpoints_leave_the_solution_alone_and_fixed_steps_resume_exactly(tmp
     assert_same_run(plain, small)
 
     stopped = tmp_path / "stopped"
-    from sphlab.simulation.callbacks import Callbacks
-    real = Callbacks.between_calls
-
-    def interrupt_at_step_333(self, sim):
-        real(self, sim)
-        if sim.steps >= 333 and sim._signals.pending is None:
-            sim._signals.pending = signal.SIGINT
-
-    monkeypatch.setattr(Callbacks, "between_calls", interrupt_at_step_333)
+    undo = signal_at_step(monkeypatch, 333, signal.SIGINT)
     code, _, err = run_cli(["run", *TINY_PLATE, "--set", "output.checkpoint_every=0", "-o", stopped], capsys)
     assert code == 130 and "interrupted by SIGINT at step 333" in err
-    monkeypatch.setattr(Callbacks, "between_calls", real)
+    undo()
     code, _, err = run_cli(["resume", stopped, "--quiet"], capsys)
     assert code == 0, err
     assert_same_run(plain, stopped)
 
 
-def test_resume_refuses_what_it_cannot_continue(tmp_path, capsys, monkeypatch):
+def signal_at_step(monkeypatch, step: int, signum):
+    """Raise ``signum`` in the run (as the signal handler would) between the first two calls at
+    or after ``step``; returns the function that takes the patch back."""
     from sphlab.simulation.callbacks import Callbacks
+    real = Callbacks.between_calls
+
+    def interrupt(self, sim):
+        real(self, sim)
+        if sim.steps >= step and sim._signals.pending is None:
+            sim._signals.pending = signum
+
+    monkeypatch.setattr(Callbacks, "between_calls", interrupt)
+    return lambda: monkeypatch.setattr(Callbacks, "between_calls", real)
+
+
+def test_resume_refuses_what_it_cannot_continue(tmp_path, capsys, monkeypatch):
     code, _, err = run_cli(["resume", tmp_path], capsys)  # not a run folder
     assert code == 2 and "not a run folder" in err and len(err.strip().splitlines()) == 1
     short = tmp_path / "short"  # "auto": a run shorter than a minute writes no checkpoint
@@ -287,16 +293,9 @@ def test_resume_refuses_what_it_cannot_continue(tmp_path, capsys, monkeypatch):
     assert code == 2 and "no checkpoint" in err
 
     stopped = tmp_path / "stopped"
-    real = Callbacks.between_calls
-
-    def interrupt(self, sim):
-        real(self, sim)
-        if sim.steps >= 100 and sim._signals.pending is None:
-            sim._signals.pending = signal.SIGTERM
-
-    monkeypatch.setattr(Callbacks, "between_calls", interrupt)
+    undo = signal_at_step(monkeypatch, 100, signal.SIGTERM)
     assert run_cli(["run", *TINY_PLATE, "-o", stopped], capsys)[0] == 143
-    monkeypatch.setattr(Callbacks, "between_calls", real)
+    undo()
     toml = stopped / "case.toml"
     toml.write_text(toml.read_text().replace("T_top = 100.0", "T_top = 50.0"))
     code, _, err = run_cli(["resume", stopped], capsys)
