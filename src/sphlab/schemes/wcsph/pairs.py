@@ -53,14 +53,15 @@ def neighbours_in_support(x, a, kind, cell, cell_start, nx, nxy, support2, only_
 
 @jit(inline=True)
 def near_buffer(near, most_in_cell, n, dim):
-    """One row per thread for :func:`neighbours_in_support` (row ``numba.get_thread_id()``),
-    each wide enough for every candidate of a block of cells (at most (2 REACH + 1)^dim times
-    the fullest cell, at most the ``n`` particles): ``near`` (the work array, reused call after
-    call: no allocation per particle) when it is, else a wider one for this call."""
+    """One row per thread for :func:`neighbours_in_support` and :func:`listed_in_support` (row
+    ``numba.get_thread_id()``), each wide enough for every candidate of a block of cells (at most
+    (2 REACH + 1)^dim times the fullest cell, at most the ``n`` particles): ``near`` (the work
+    array, reused call after call: no allocation per particle) when it is, else a wider one for
+    this call."""
     need = min((2 * REACH + 1) ** dim * most_in_cell[0], n)
     if need <= near.shape[1]:
         return near
-    return np.empty((near.shape[0], need), np.uint64)
+    return np.empty((near.shape[0], need), near.dtype)
 
 
 @jit(inline=True)
@@ -136,19 +137,24 @@ def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, 
 
 
 @jit(inline=True)
-def listed_in_support(x, a, pairs, lo, hi, support2, near, dim):
+def listed_in_support(x, a, pairs, lo, hi, support2, near, near_r2, dim):
     """The entries of the pair list ``pairs[lo:hi]`` of particle ``a`` within the support (not at
     its very position), in the list's order, written to ``near``; returns their count. The list
     holds every candidate of the block walk that can come within the support before the lists are
     built again, in the walk's order, so these are the neighbours :func:`neighbours_in_support`
-    would give, in its order. Filtered with no branch that depends on the entry (see there)."""
-    count = 0
+    would give, in its order.
+
+    Two loops: the squared distances into ``near_r2`` (a row as wide as ``near``), a loop whose
+    stores do not depend on the entries, so that it vectorises; then the entries within the
+    support picked out, with no branch that depends on the entry."""
     x_a = load(x, a, dim)
     for k in range(lo, hi):
-        b = np.uint64(pairs[k])
-        r_ab = sub(x_a, load(x, b, dim))
-        r2 = dot(r_ab, r_ab)
-        near[count] = b
+        r_ab = sub(x_a, load(x, np.uint64(pairs[k]), dim))
+        near_r2[k - lo] = dot(r_ab, r_ab)
+    count = 0
+    for k in range(lo, hi):
+        r2 = near_r2[k - lo]
+        near[count] = np.uint64(pairs[k])
         count += 1 if (r2 < support2) & (r2 != 0.0) else 0
     return count
 

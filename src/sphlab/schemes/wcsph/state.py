@@ -68,6 +68,7 @@ class Work(NamedTuple):
     identity: np.ndarray  # 0, 1, ..., n - 1: the particles' own order
     near: np.ndarray  # (threads, width) neighbour lists of the pair loops, one row per thread; unsigned,
     # so that the loads through them need no negative-index wraparound
+    near_r2: np.ndarray  # (threads, width) the squared distances of a pair list (:func:`~.pairs.listed_in_support`)
     most_in_cell: np.ndarray  # (1,) the most particles in one cell (bounds a block's candidates)
     grid_cell: np.ndarray  # (n, dim) the cell of each particle along each axis of the whole grid, before the sort
     x_build: np.ndarray  # (n, dim) positions (in cell order) at which the pair lists were built
@@ -85,6 +86,7 @@ def work_arrays(n: int, ncell: int, dim: int = 2) -> Work:
                 np.zeros(ncell + 1, per_cell), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
                 np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n), np.zeros((n, dim * dim)),
                 np.arange(n, dtype=np.int64), np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH), np.uint64),
+                np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH)),
                 np.zeros(1, np.int64), np.zeros((n, dim), np.int32), np.zeros((n, dim)), np.zeros(n + 1, np.int64),
                 np.zeros(5, np.int64))
 
