@@ -809,6 +809,33 @@ def test_pair_lists_give_the_same_bits_in_split_and_resumed_calls():
         assert getattr(split, name).tobytes() == getattr(one, name).tobytes(), name
 
 
+def test_a_change_to_the_particles_between_calls_is_seen_by_the_next_call():
+    """A call continues from the sorted state and the pair lists that the call before left only
+    where the particles' arrays still hold what it stored (``kept_state``). A change made between
+    the calls (here one fluid particle's velocity, as a user's callback might make) is sorted in
+    again: the next call gives the bits of a new scheme given the changed particles and what a
+    checkpoint keeps. A call that missed the change would step the stale sorted state."""
+    def dambreak():
+        case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008})
+        return case.scheme, case.particles
+    scheme, particles = dambreak()
+    scheme.prepare(particles)
+    _, t = scheme.advance(particles, 0.0, 1.0, 40)
+    state, arrays = scheme.checkpoint_state(), {k: v.copy() for k, v in scheme.state_arrays().items()}
+    a = int(np.flatnonzero(particles.kind == FLUID)[7])
+    particles.v[a, 0] += 0.05
+    fresh, changed = dambreak()
+    for name in ("x", "v", "rho", "p", "e"):
+        getattr(changed, name)[:] = getattr(particles, name)
+    scheme.advance(particles, t, 1.0, 40)
+    fresh.prepare(changed)
+    fresh.restore_state(state)
+    fresh.restore_arrays(arrays)
+    fresh.advance(changed, t, 1.0, 40)
+    for name in ("x", "v", "rho", "p", "e"):
+        assert getattr(particles, name).tobytes() == getattr(changed, name).tobytes(), name
+
+
 def test_a_wider_skin_after_prepare_is_refused():
     """The cells are sized at ``prepare`` for the pair lists' skin: with a wider skin afterwards a
     block walk could miss pairs, so the scheme refuses to step until ``prepare`` is called again."""

@@ -174,26 +174,28 @@ def moved_past_skin(x, x_build, fluid_list, n_fluid, prm, dim):
     return False
 
 
-@jit()
+@jit(parallel=True)
 def kept_state(own, s, w, x_build, dim):
     """True if the sorted state ``s``, the work arrays ``w`` and the pair lists that the latest
     time loop left are still those of the particles' arrays ``own`` and ``x_build``: no sort since
     (``w.kept``), and every value a sort would take from ``own`` is the one stored from ``s`` (a
     change made between the calls, a restored state among them, fails this). A call then
     continues from them as they are: the same state, order and lists that :func:`sort_as_built`
-    would make again, without its sort and its build."""
+    would make again, without its sort and its build. (The particles that differ are counted, a
+    sum in any order, so the test runs in parallel.)"""
     if w.kept[0] == 0:
         return False
-    same = True
-    for k in range(s.index.shape[0]):
+    differ = 0
+    for k in prange(s.index.shape[0]):
         a = s.index[k]
-        same &= own.rho[a] == s.rho[k] and own.e[a] == s.e[k] and own.m[a] == s.m[k] and own.kind[a] == s.kind[k]
+        same = own.rho[a] == s.rho[k] and own.e[a] == s.e[k] and own.m[a] == s.m[k] and own.kind[a] == s.kind[k]
         same &= own.drho[a] == s.drho[k] and own.de[a] == s.de[k] and own.free_surface[a] == s.free_surface[k]
         same &= own.kind[a] == FLUID or own.p[a] == s.p[k]  # (a sort takes the fluid's p from its rho)
         for d in range(dim):
             same &= own.x[a, d] == s.x[k, d] and own.v[a, d] == s.v[k, d] and own.acc[a, d] == s.acc[k, d]
             same &= x_build[a, d] == w.x_build[k, d]
-    return same
+        differ += 0 if same else 1
+    return differ == 0
 
 
 @jit()

@@ -244,8 +244,8 @@ def sort_own_by(x_cells, own, dst, w, grid, prm, dim, reset_walls):
 
 
 @jit(parallel=True)
-def store_state(index, s_x, s_v, s_rho, s_e, s_p, s_free_surface, s_acc, s_drho, s_de, s_div_r,
-                x, v, rho, e, p, kind, free_surface, acc, drho, de, div_r, prm):
+def store_state(index, s_x, s_v, s_rho, s_e, s_p, s_free_surface, s_acc, s_drho, s_de, s_div_r, s_x_build,
+                x, v, rho, e, p, kind, free_surface, acc, drho, de, div_r, x_build, prm):
     """Put the sorted state back into the particles' order; the fluid pressure from the final
     density (eq. 19)."""
     for k in prange(index.shape[0]):
@@ -254,6 +254,7 @@ def store_state(index, s_x, s_v, s_rho, s_e, s_p, s_free_surface, s_acc, s_drho,
             x[a, d] = s_x[k, d]
             v[a, d] = s_v[k, d]
             acc[a, d] = s_acc[k, d]
+            x_build[a, d] = s_x_build[k, d]
         rho[a] = s_rho[k]
         e[a] = s_e[k]
         p[a] = tait_pressure(s_rho[k], prm.rho0, prm.b, prm.gamma) if kind[a] == FLUID else s_p[k]
@@ -267,10 +268,6 @@ def store_state(index, s_x, s_v, s_rho, s_e, s_p, s_free_surface, s_acc, s_drho,
 def store(s, w, own, prm, x_build):
     """The sorted state ``s`` back into the particles' arrays ``own``, and the positions of the
     pair lists' build into ``x_build`` (in the particles' order)."""
-    store_state(s.index, s.x, s.v, s.rho, s.e, s.p, s.free_surface, s.acc, s.drho, s.de, w.div_r,
+    store_state(s.index, s.x, s.v, s.rho, s.e, s.p, s.free_surface, s.acc, s.drho, s.de, w.div_r, w.x_build,
                 own.x, own.v, own.rho, own.e, own.p, own.kind, own.free_surface, own.acc, own.drho, own.de, own.div_r,
-                prm)
-    for k in range(s.index.shape[0]):
-        a = s.index[k]
-        for d in range(x_build.shape[1]):
-            x_build[a, d] = w.x_build[k, d]
+                x_build, prm)
