@@ -25,6 +25,7 @@ import pytest
 from sphlab.cli import main
 from sphlab.io.checkpoint import list_checkpoints, read_checkpoint
 from sphlab.io.snapshots import list_snapshots, read_snapshot
+from sphlab.particles import FLUID
 
 DAMBREAK = ["dambreak", "--set", "geometry.dx=0.0065", "--set", "time.t_end=0.03",
             "--set", "output.plots=false", "--set", "output.vtk=false", "--quiet"]
@@ -310,7 +311,7 @@ def test_a_3d_divergence_names_each_particle_by_its_three_coordinates():
     from sphlab.simulation.guard import describe_divergence, find_divergence
     case = sphlab.load_case("tank", {"geometry.dim": 3, "geometry.np": 6})
     p = case.particles
-    k = int(np.flatnonzero(p.kind == 0)[5])
+    k = int(np.flatnonzero(p.kind == FLUID)[5])
     p.rho[k] = 3000.0
     what, where = find_divergence(p, case.domain, case.scheme.density_band)
     assert what.startswith("density outside") and list(where) == [k]

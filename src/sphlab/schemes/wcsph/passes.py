@@ -273,7 +273,8 @@ def fluid_particle_rates(i, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, ke
     hi = np.uint64(pair_start[i + 1])
     if dim == 3:
         # a 3D list holds 1.15^3 = 1.5 times the pairs of the support (2D: 1.15^2): the sums run
-        # over the pairs within it, filtered first (in 2D over the whole list, as its bits always did)
+        # over the pairs within it, filtered first. 2D sums over the whole list: filtering would
+        # change which pairs share a vector lane, and so the last bits of every 2D run
         count = listed_in_support(x, a, pairs, lo, hi, support2, near, near_r2, dim)
         drho_a, de_a, acc_a = particle_sums(near, np.uint64(0), np.uint64(count), a, x, v, rho, p, m, kind, p_rho2,
                                             volume, kernel, terms, prm, hydro_factor, acc_a, use_cspm, cspm_inv, dim)
