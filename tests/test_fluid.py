@@ -849,40 +849,59 @@ def test_a_wider_skin_after_prepare_is_refused():
     assert scheme.advance(case.particles, 0.0, 1.0, 1)[0] == 1
 
 
-def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else():
-    """``build_pairs`` on the coarse dam break with its water jittered by up to 0.4 dx: each fluid
-    particle's list is exactly the set of particles within (1 + skin) support radii of it (all
-    pairs, by brute force), itself left out, and with ``skip_kind`` without that kind; no list
-    holds an entry twice. (Counting and filling are separate passes: a list filled short would
-    hold stale entries, one filled long would overwrite its neighbour's.)"""
+@pytest.mark.parametrize("name, overrides, dim", [
+    ("dambreak", {"geometry.dx": 0.008}, 2),
+    ("tank", {"geometry.dim": 3, "geometry.np": 8}, 3),
+])
+def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else(name, overrides, dim):
+    """``build_pairs`` on a coarse case with its water jittered by up to 0.4 dx (particles all over
+    their cells): each fluid particle's list is exactly the set of particles within (1 + skin)
+    support radii of it (all pairs, by brute force), itself left out, and with ``skip_kind``
+    without that kind, in the order of the walk over its block of cells (rows of cells by y, then
+    z; within a row, cell order); no list holds an entry twice. (Counting and filling are separate
+    passes: a list filled short would hold stale entries, one filled long would overwrite its
+    neighbour's.)"""
     from sphlab._jit import call_with_literals
+    from sphlab.neighbours import REACH
     from sphlab.schemes.wcsph import pairs as pairs_module, sort
-    case = sphlab.load_case("dambreak", overrides={"geometry.dx": 0.008})
+    case = sphlab.load_case(name, overrides=overrides)
     scheme, particles = case.scheme, case.particles
+    dx = case.info["dx"]
     water = particles.kind == FLUID
-    particles.x[water] += np.random.default_rng(7).uniform(-0.4, 0.4, (int(water.sum()), 2)) * 0.008
+    particles.x[water] += np.random.default_rng(7).uniform(-0.4, 0.4, (int(water.sum()), dim)) * dx
     scheme.prepare(particles)
     scheme.evaluate(particles, moments_only=True)  # (loads the compiled kernels and their threads)
     prm, w, s = scheme.params, scheme.work, scheme.state
     n_fluid, n_wall, nx, nxy = call_with_literals(sort.sort_particles_into, (5,), scheme.own_arrays(particles), s,
-                                                  w, scheme.grid_shape, prm, 2, True)
+                                                  w, scheme.grid_shape, prm, dim, True)
     radius = prm.support_radius * (1.0 + prm.skin)
-    d2 = ((s.x[:, None, :] - s.x[None, :, :]) ** 2).sum(axis=2)
+    cell = s.cell.astype(np.int64)
+    cell_y, cell_z = (cell % nxy) // nx, cell // nxy
+
+    def walk_order(a, listed):  # (row of cells, place in the sorted state)
+        row = (cell_z[listed] - cell_z[a] + REACH) * (2 * REACH + 1) + cell_y[listed] - cell_y[a]
+        return listed[np.lexsort((listed, row))]
+
     assert n_wall > 0
     for skip_kind in (-1, VIRTUAL):
-        pairs = call_with_literals(pairs_module.build_pairs, (14,), s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm,
-                                   skip_kind, w.fluid_list, n_fluid, w.wall_list, n_wall, w.pair_start,
-                                   np.zeros(0, np.uint32), 2)
+        rows = (w.near.shape[0], len(s.x))  # (room for every candidate)
+        pairs = call_with_literals(pairs_module.build_pairs, (15,), s.x, s.kind, s.cell, w.cell_start, nx, nxy,
+                                   prm, skip_kind, w.fluid_list, n_fluid, w.wall_list, n_wall, w.pair_start,
+                                   np.zeros(0, np.uint32), np.zeros(rows, w.near.dtype), dim)
         assert w.pair_start[n_fluid + n_wall] <= len(pairs)
         for j in range(n_wall):  # a dummy wall particle's list: its fluid neighbours
             a = w.wall_list[j]
             listed = pairs[w.pair_start[n_fluid + j]:w.pair_start[n_fluid + j + 1]].astype(np.int64)
-            expected = np.flatnonzero((d2[a] < radius * radius) & (s.kind == FLUID))
+            d2 = ((s.x - s.x[a]) ** 2).sum(axis=1)
+            expected = np.flatnonzero((d2 < radius * radius) & (s.kind == FLUID))
             assert len(set(listed)) == len(listed) and set(listed) == set(expected), f"wall particle {a}"
+            assert np.array_equal(listed, walk_order(a, expected)), f"wall particle {a}: order"
         for i in range(n_fluid):
             a = w.fluid_list[i]
             listed = pairs[w.pair_start[i]:w.pair_start[i + 1]].astype(np.int64)
-            expected = np.flatnonzero((d2[a] < radius * radius) & (np.arange(len(s.x)) != a)
+            d2 = ((s.x - s.x[a]) ** 2).sum(axis=1)
+            expected = np.flatnonzero((d2 < radius * radius) & (np.arange(len(s.x)) != a)
                                       & (s.kind != skip_kind))
             assert len(set(listed)) == len(listed), f"particle {a} lists a particle twice"
             assert set(listed) == set(expected), f"particle {a}"
+            assert np.array_equal(listed, walk_order(a, expected)), f"particle {a}: order"

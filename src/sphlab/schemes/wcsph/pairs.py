@@ -12,6 +12,7 @@ The fluid-moment and Lennard-Jones loops walk the block of cells instead
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from ..._jit import jit, prange
@@ -65,12 +66,14 @@ def near_buffer(near, most_in_cell, n, dim):
 
 
 @jit(inline=True)
-def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, pairs, k0, k1, write, dim):
+def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, near, write, dim):
     """The pair list of particle ``a``: the particles within ``sqrt(r2_list)`` of it (not itself;
     only of kind ``only_kind`` and not of kind ``skip_kind``; -1: any, none), in the order of the
-    block walk; returns their count and, with ``write``, writes them to ``pairs[k0:k1]`` (never
-    beyond ``k1``). Counting and writing are the same code, so that the counts and the lists agree
-    to the last pair."""
+    block walk; returns their count and, with ``write``, writes them to ``near`` (a row as wide as
+    :func:`near_buffer` makes it). Counting and writing are the same code, so that the counts and
+    the lists agree to the last pair. Each candidate is written at the place the count has
+    reached, and the count moves past the kept ones: no branch on the candidate (one taken for
+    about one candidate in three is often mispredicted)."""
     count = 0
     x_a = load(x, a, dim)
     self_b = np.uint64(a)
@@ -83,46 +86,50 @@ def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_k
                 keep = keep & (kind[b] == only_kind)
             if skip_kind >= 0:
                 keep = keep & (kind[b] != skip_kind)
-            if write and keep and k0 + count < k1:
-                pairs[k0 + count] = b
+            if write:
+                near[count] = b
             count += 1 if keep else 0
     return count
 
 
 @jit(parallel=True)
 def count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, members, n_members, first,
-                pair_start, pairs, dim):
+                pair_start, dim):
     """The length of the pair list of each particle ``members[i]``, in ``pair_start[first + i + 1]``."""
     for i in prange(n_members):
         pair_start[first + i + 1] = list_pairs(x, members[i], kind, cell, cell_start, nx, nxy, r2_list, only_kind,
-                                               skip_kind, pairs, 0, 0, False, dim)
+                                               skip_kind, pair_start, False, dim)  # (no row: nothing written)
 
 
 @jit(parallel=True)
 def fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, members, n_members, first,
-               pair_start, pairs, dim):
+               pair_start, pairs, near, dim):
     """The pair list of each particle ``members[i]``, at its place
-    ``pairs[pair_start[first + i]:pair_start[first + i + 1]]``."""
+    ``pairs[pair_start[first + i]:pair_start[first + i + 1]]`` (written in the thread's row of
+    ``near`` first, then copied; never beyond its place)."""
     for i in prange(n_members):
-        list_pairs(x, members[i], kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, pairs,
-                   pair_start[first + i], pair_start[first + i + 1], True, dim)
+        thread = numba.get_thread_id()
+        count = list_pairs(x, members[i], kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind,
+                           near[thread], True, dim)
+        k0 = pair_start[first + i]
+        count = min(count, pair_start[first + i + 1] - k0)
+        for k in range(count):
+            pairs[k0 + k] = near[thread, k]
 
 
 @jit()
 def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, n_fluid, wall_list, n_wall,
-                pair_start, pairs, dim):
+                pair_start, pairs, near, dim):
     """The pair lists of the sorted state (positions ``x``), every particle within (1 + skin)
     support radii: of each fluid particle ``fluid_list[i]`` (not of kind ``skip_kind``), at
     ``pair_start[i]``; then of each dummy wall particle ``wall_list[j]`` (its fluid neighbours
     only: the wall pass sums over them), at ``pair_start[n_fluid + j]``. Returns ``pairs``, or a
-    longer array where it is too short for them. (The one pair-list builder: count, running sum,
-    fill.)"""
+    longer array where it is too short for them. ``near``: a row per thread, as wide as
+    :func:`near_buffer` makes it. (The one pair-list builder: count, running sum, fill.)"""
     radius = prm.support_radius * (1.0 + prm.skin)
     r2_list = radius * radius
-    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, -1, skip_kind, fluid_list, n_fluid, 0, pair_start,
-                pairs, dim)
-    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, FLUID, -1, wall_list, n_wall, n_fluid, pair_start,
-                pairs, dim)
+    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, -1, skip_kind, fluid_list, n_fluid, 0, pair_start, dim)
+    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, FLUID, -1, wall_list, n_wall, n_fluid, pair_start, dim)
     pair_start[0] = 0
     for i in range(n_fluid + n_wall):
         pair_start[i + 1] += pair_start[i]
@@ -130,9 +137,9 @@ def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, 
     if need > pairs.shape[0]:
         pairs = np.empty(need + need // 8, pairs.dtype)
     fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, -1, skip_kind, fluid_list, n_fluid, 0, pair_start, pairs,
-               dim)
+               near, dim)
     fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, FLUID, -1, wall_list, n_wall, n_fluid, pair_start, pairs,
-               dim)
+               near, dim)
     return pairs
 
 
@@ -211,8 +218,9 @@ def sort_as_built(own, dst, w, grid, prm, x_build, skip_kind, pairs, dim):
         a = w.perm[k]
         for d in range(dim):
             w.x_build[k, d] = x_build[a, d]
+    near = near_buffer(w.near, w.most_in_cell, w.x_build.shape[0], dim)
     pairs = build_pairs(w.x_build, dst.kind, dst.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
-                        w.wall_list, n_wall, w.pair_start, pairs, dim)
+                        w.wall_list, n_wall, w.pair_start, pairs, near, dim)
     return n_fluid, n_wall, nx, nxy, pairs
 
 
@@ -227,8 +235,9 @@ def ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs, n_fluid, n_wall, nx
         n_fluid, n_wall, nx, nxy = sort_into(s, s2, w, grid, prm, dim)
         s, s2 = s2, s
         w.x_build[:, :] = s.x
+        near = near_buffer(w.near, w.most_in_cell, s.x.shape[0], dim)
         pairs = build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
-                            w.wall_list, n_wall, w.pair_start, pairs, dim)
+                            w.wall_list, n_wall, w.pair_start, pairs, near, dim)
         return s, s2, n_fluid, n_wall, nx, nxy, pairs, 1
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     refresh_state(s.rho, s.p, s.m, s.kind, w.p_rho2, w.volume, prm, clamp)
