@@ -886,19 +886,21 @@ def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else(nam
     for skip_kind in (-1, VIRTUAL):
         rows = (w.near.shape[0], len(s.x))  # (room for every candidate)
         pairs = call_with_literals(pairs_module.build_pairs, (15,), s.x, s.kind, s.cell, w.cell_start, nx, nxy,
-                                   prm, skip_kind, w.fluid_list, n_fluid, w.wall_list, n_wall, w.pair_start,
+                                   prm, skip_kind, w.fluid_list, n_fluid, w.wall_list, n_wall, w,
                                    np.zeros(0, np.uint32), np.zeros(rows, w.near.dtype), dim)
-        assert w.pair_start[n_fluid + n_wall] <= len(pairs)
+        lists = [(w.pair_start[i], w.pair_end[i]) for i in range(n_fluid + n_wall)]
+        assert all(0 <= lo <= hi <= len(pairs) for lo, hi in lists)
+        assert all(hi <= lo_next for (_, hi), (lo_next, _) in zip(lists, lists[1:])), "lists overlap"
         for j in range(n_wall):  # a dummy wall particle's list: its fluid neighbours
             a = w.wall_list[j]
-            listed = pairs[w.pair_start[n_fluid + j]:w.pair_start[n_fluid + j + 1]].astype(np.int64)
+            listed = pairs[w.pair_start[n_fluid + j]:w.pair_end[n_fluid + j]].astype(np.int64)
             d2 = ((s.x - s.x[a]) ** 2).sum(axis=1)
             expected = np.flatnonzero((d2 < radius * radius) & (s.kind == FLUID))
             assert len(set(listed)) == len(listed) and set(listed) == set(expected), f"wall particle {a}"
             assert np.array_equal(listed, walk_order(a, expected)), f"wall particle {a}: order"
         for i in range(n_fluid):
             a = w.fluid_list[i]
-            listed = pairs[w.pair_start[i]:w.pair_start[i + 1]].astype(np.int64)
+            listed = pairs[w.pair_start[i]:w.pair_end[i]].astype(np.int64)
             d2 = ((s.x - s.x[a]) ** 2).sum(axis=1)
             expected = np.flatnonzero((d2 < radius * radius) & (np.arange(len(s.x)) != a)
                                       & (s.kind != skip_kind))

@@ -66,14 +66,13 @@ def near_buffer(near, most_in_cell, n, dim):
 
 
 @jit(inline=True)
-def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, near, write, dim):
+def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, near, dim):
     """The pair list of particle ``a``: the particles within ``sqrt(r2_list)`` of it (not itself;
     only of kind ``only_kind`` and not of kind ``skip_kind``; -1: any, none), in the order of the
-    block walk; returns their count and, with ``write``, writes them to ``near`` (a row as wide as
-    :func:`near_buffer` makes it). Counting and writing are the same code, so that the counts and
-    the lists agree to the last pair. Each candidate is written at the place the count has
-    reached, and the count moves past the kept ones: no branch on the candidate (one taken for
-    about one candidate in three is often mispredicted)."""
+    block walk, written to ``near`` (a row as wide as :func:`near_buffer` makes it); returns their
+    count. Each candidate is written at the place the count has reached, and the count moves past
+    the kept ones: no branch on the candidate (one taken for about one candidate in three is often
+    mispredicted)."""
     count = 0
     x_a = load(x, a, dim)
     self_b = np.uint64(a)
@@ -86,60 +85,80 @@ def list_pairs(x, a, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_k
                 keep = keep & (kind[b] == only_kind)
             if skip_kind >= 0:
                 keep = keep & (kind[b] != skip_kind)
-            if write:
-                near[count] = b
+            near[count] = b
             count += 1 if keep else 0
     return count
 
 
 @jit(parallel=True)
-def count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, members, n_members, first,
-                pair_start, dim):
-    """The length of the pair list of each particle ``members[i]``, in ``pair_start[first + i + 1]``."""
-    for i in prange(n_members):
-        pair_start[first + i + 1] = list_pairs(x, members[i], kind, cell, cell_start, nx, nxy, r2_list, only_kind,
-                                               skip_kind, pair_start, False, dim)  # (no row: nothing written)
-
-
-@jit(parallel=True)
-def fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, members, n_members, first,
-               pair_start, pairs, near, dim):
-    """The pair list of each particle ``members[i]``, at its place
-    ``pairs[pair_start[first + i]:pair_start[first + i + 1]]`` (written in the thread's row of
-    ``near`` first, then copied; never beyond its place)."""
+def fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, members, n_members, first, base,
+               room, pair_start, pair_end, pairs, near, dim):
+    """The pair list of each particle ``members[i]`` in its room of ``room`` entries,
+    ``pairs[base + i room:]``: its entries ``pairs[pair_start[first + i]:pair_end[first + i]]``,
+    written in the thread's row of ``near`` first, then copied, never beyond the room. A list
+    longer than its room is cut to it, and its ``pair_end`` still says its whole length
+    (:func:`build_pairs` then makes the rooms wider and fills them again)."""
     for i in prange(n_members):
         thread = numba.get_thread_id()
         count = list_pairs(x, members[i], kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind,
-                           near[thread], True, dim)
-        k0 = pair_start[first + i]
-        count = min(count, pair_start[first + i + 1] - k0)
-        for k in range(count):
+                           near[thread], dim)
+        k0 = base + i * room
+        pair_start[first + i] = k0
+        pair_end[first + i] = k0 + count
+        for k in range(min(count, room)):
             pairs[k0 + k] = near[thread, k]
 
 
 @jit()
-def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, n_fluid, wall_list, n_wall,
-                pair_start, pairs, near, dim):
+def longest_list(pair_start, pair_end, first, n_members):
+    """The length of the longest of the pair lists ``first`` .. ``first + n_members - 1``."""
+    longest = 0
+    for i in range(first, first + n_members):
+        longest = max(longest, pair_end[i] - pair_start[i])
+    return longest
+
+
+@jit()
+def fill_rooms(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, members, n_members, first, base,
+               w, group, pairs, near, dim):
+    """:func:`fill_pairs` into rooms of ``w.list_room[group]`` entries from ``pairs[base]`` on,
+    made wider (1/8 and 8 entries more than the longest list) and filled again until every list
+    fits. Returns ``pairs``, or a longer array (with ``pairs[:base]``) where the rooms need more."""
+    while True:
+        room = w.list_room[group]
+        need = base + n_members * room
+        if need > pairs.shape[0]:
+            wider = np.empty(need + need // 8, pairs.dtype)
+            wider[:base] = pairs[:base]  # (the lists of the group before)
+            pairs = wider
+        fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind, members, n_members, first, base,
+                   room, w.pair_start, w.pair_end, pairs, near, dim)
+        longest = longest_list(w.pair_start, w.pair_end, first, n_members)
+        if longest <= room:
+            return pairs
+        w.list_room[group] = longest + longest // 8 + 8
+
+
+@jit()
+def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, n_fluid, wall_list, n_wall, w, pairs,
+                near, dim):
     """The pair lists of the sorted state (positions ``x``), every particle within (1 + skin)
     support radii: of each fluid particle ``fluid_list[i]`` (not of kind ``skip_kind``), at
-    ``pair_start[i]``; then of each dummy wall particle ``wall_list[j]`` (its fluid neighbours
-    only: the wall pass sums over them), at ``pair_start[n_fluid + j]``. Returns ``pairs``, or a
-    longer array where it is too short for them. ``near``: a row per thread, as wide as
-    :func:`near_buffer` makes it. (The one pair-list builder: count, running sum, fill.)"""
+    ``w.pair_start[i]:w.pair_end[i]``; then of each dummy wall particle ``wall_list[j]`` (its
+    fluid neighbours only: the wall pass sums over them), at ``n_fluid + j``. Returns ``pairs``,
+    or a longer array where it is too short for them. ``near``: a row per thread, as wide as
+    :func:`near_buffer` makes it. (The one pair-list builder.)
+
+    Each list has a room of its own, as wide for every fluid particle (and for every wall
+    particle), that the longest list of the latest build fitted in: one walk over the block of
+    cells fills them, with no count of the lists first (a second walk where a list has grown past
+    its room)."""
     radius = prm.support_radius * (1.0 + prm.skin)
     r2_list = radius * radius
-    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, -1, skip_kind, fluid_list, n_fluid, 0, pair_start, dim)
-    count_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, FLUID, -1, wall_list, n_wall, n_fluid, pair_start, dim)
-    pair_start[0] = 0
-    for i in range(n_fluid + n_wall):
-        pair_start[i + 1] += pair_start[i]
-    need = pair_start[n_fluid + n_wall]
-    if need > pairs.shape[0]:
-        pairs = np.empty(need + need // 8, pairs.dtype)
-    fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, -1, skip_kind, fluid_list, n_fluid, 0, pair_start, pairs,
-               near, dim)
-    fill_pairs(x, kind, cell, cell_start, nx, nxy, r2_list, FLUID, -1, wall_list, n_wall, n_fluid, pair_start, pairs,
-               near, dim)
+    pairs = fill_rooms(x, kind, cell, cell_start, nx, nxy, r2_list, -1, skip_kind, fluid_list, n_fluid, 0, 0, w, 0,
+                       pairs, near, dim)
+    pairs = fill_rooms(x, kind, cell, cell_start, nx, nxy, r2_list, FLUID, -1, wall_list, n_wall, n_fluid,
+                       n_fluid * w.list_room[0], w, 1, pairs, near, dim)
     return pairs
 
 
@@ -220,7 +239,7 @@ def sort_as_built(own, dst, w, grid, prm, x_build, skip_kind, pairs, dim):
             w.x_build[k, d] = x_build[a, d]
     near = near_buffer(w.near, w.most_in_cell, w.x_build.shape[0], dim)
     pairs = build_pairs(w.x_build, dst.kind, dst.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
-                        w.wall_list, n_wall, w.pair_start, pairs, near, dim)
+                        w.wall_list, n_wall, w, pairs, near, dim)
     return n_fluid, n_wall, nx, nxy, pairs
 
 
@@ -237,7 +256,7 @@ def ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs, n_fluid, n_wall, nx
         w.x_build[:, :] = s.x
         near = near_buffer(w.near, w.most_in_cell, s.x.shape[0], dim)
         pairs = build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
-                            w.wall_list, n_wall, w.pair_start, pairs, near, dim)
+                            w.wall_list, n_wall, w, pairs, near, dim)
         return s, s2, n_fluid, n_wall, nx, nxy, pairs, 1
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     refresh_state(s.rho, s.p, s.m, s.kind, w.p_rho2, w.volume, prm, clamp)

@@ -35,8 +35,8 @@ from .params import TERM_CSPM, TERM_DENSITY_DIFFUSION, TERM_LENNARD_JONES, TERM_
 
 
 @jit(parallel=True, vectorise=True)
-def wall_pressure_pass(x, rho, p, m, kernel, prm, wall_list, n_wall, n_fluid, pair_start, pairs, p_rho2, volume,
-                       near, near_r2, dim):
+def wall_pressure_pass(x, rho, p, m, kernel, prm, wall_list, n_wall, n_fluid, pair_start, pair_end, pairs, p_rho2,
+                       volume, near, near_r2, dim):
     """Pressure and density of the dummy wall particles that have fluid near (Adami, Hu & Adams
     2012, eq. 27, and the Tait equation solved for rho): a gather over fluid neighbours only (the
     wall particle's pair list, :func:`~.pairs.build_pairs`), so each wall particle can write its
@@ -51,7 +51,7 @@ def wall_pressure_pass(x, rho, p, m, kernel, prm, wall_list, n_wall, n_fluid, pa
         x_a = load(x, a, dim)
         row = near[numba.get_thread_id()]
         count = listed_in_support(x, a, pairs, np.uint64(pair_start[n_fluid + i]),
-                                  np.uint64(pair_start[n_fluid + i + 1]), support2, row,
+                                  np.uint64(pair_end[n_fluid + i]), support2, row,
                                   near_r2[numba.get_thread_id()], dim)
         sum_w = 0.0
         sum_pw = 0.0
@@ -243,20 +243,20 @@ RATES_CHUNK = 64
 
 @jit(vectorise=True)
 def fluid_rates_of(first, last, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, prm, shepard,
-                   cspm_inv, p_rho2, volume, drho, acc, de, fluid_list, near, near_r2, pair_start, pairs, dim):
+                   cspm_inv, p_rho2, volume, drho, acc, de, fluid_list, near, near_r2, pair_start, pair_end, pairs, dim):
     """The rates of fluid particles ``fluid_list[first:last]`` (see :func:`rates_pass`), each
     written to its own rows of ``drho``, ``acc`` and ``de``. (A function of its own, called for
     a chunk of particles: the parallel loop then holds no vector, which Numba's parfor pass
     cannot follow through the branches.)"""
     for i in range(first, last):
         fluid_particle_rates(i, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, prm, shepard,
-                             cspm_inv, p_rho2, volume, drho, acc, de, fluid_list, near, near_r2, pair_start, pairs,
-                             dim)
+                             cspm_inv, p_rho2, volume, drho, acc, de, fluid_list, near, near_r2, pair_start, pair_end,
+                             pairs, dim)
 
 
 @jit(inline=True)
 def fluid_particle_rates(i, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, prm, shepard, cspm_inv,
-                         p_rho2, volume, drho, acc, de, fluid_list, near, near_r2, pair_start, pairs, dim):
+                         p_rho2, volume, drho, acc, de, fluid_list, near, near_r2, pair_start, pair_end, pairs, dim):
     """The rates of fluid particle ``fluid_list[i]`` (see :func:`rates_pass`)."""
     support2 = prm.support_radius * prm.support_radius
     hydro_factor = prm.rho0 / (prm.c0 * prm.c0) if prm.delta_form == 2 else 0.0
@@ -270,7 +270,7 @@ def fluid_particle_rates(i, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, ke
             r_ab = sub(x_a, load(x, near[k], dim))
             acc_a = add(acc_a, scale(lennard_jones_ab(np.sqrt(dot(r_ab, r_ab)), prm.lj_d, prm.lj_r0), r_ab))
     lo = np.uint64(pair_start[i])
-    hi = np.uint64(pair_start[i + 1])
+    hi = np.uint64(pair_end[i])
     if dim == 3:
         # a 3D list holds 1.15^3 = 1.5 times the pairs of the support (2D: 1.15^2): the sums run
         # over the pairs within it, filtered first. 2D sums over the whole list: filtering would
@@ -289,7 +289,7 @@ def fluid_particle_rates(i, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, ke
 
 @jit(parallel=True)
 def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, prm, shepard, cspm_inv, p_rho2,
-               volume, drho, acc, de, fluid_list, n_fluid, near, near_r2, pair_start, pairs, dim):
+               volume, drho, acc, de, fluid_list, n_fluid, near, near_r2, pair_start, pair_end, pairs, dim):
     """Continuity (eq. 3), momentum (eq. 4) and energy (eq. 5) rates of the fluid particles, over
     their pair lists (:func:`~.pairs.build_pairs`).
 
@@ -303,22 +303,23 @@ def rates_pass(x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, 
         first = chunk * RATES_CHUNK
         fluid_rates_of(first, min(first + RATES_CHUNK, n_fluid), x, v, rho, p, m, kind, cell, cell_start, nx, nxy,
                        kernel, terms, prm, shepard, cspm_inv, p_rho2, volume, drho, acc, de, fluid_list,
-                       near[numba.get_thread_id()], near_r2[numba.get_thread_id()], pair_start, pairs, dim)
+                       near[numba.get_thread_id()], near_r2[numba.get_thread_id()], pair_start, pair_end, pairs,
+                       dim)
 
 
 @jit()
 def evaluate(s, w, n_fluid, n_wall, nx, nxy, kernel, terms, prm, planes, pairs, dim):
-    """One rate evaluation of the sorted state ``s`` (its pair lists ``w.pair_start``, ``pairs``
-    built): the dummy-wall pressure, the fluid sums where CSPM or the free surface need them, then
-    the rates."""
+    """One rate evaluation of the sorted state ``s`` (its pair lists ``w.pair_start``,
+    ``w.pair_end``, ``pairs`` built): the dummy-wall pressure, the fluid sums where CSPM or the
+    free surface need them, then the rates."""
     literally(kernel)
     literally(terms)
     literally(dim)
     near = near_buffer(w.near, w.most_in_cell, s.x.shape[0], dim)
     near_r2 = near_buffer(w.near_r2, w.most_in_cell, s.x.shape[0], dim)
     if n_wall > 0:
-        wall_pressure_pass(s.x, s.rho, s.p, s.m, kernel, prm, w.wall_list, n_wall, n_fluid, w.pair_start, pairs,
-                           w.p_rho2, w.volume, near, near_r2, dim)
+        wall_pressure_pass(s.x, s.rho, s.p, s.m, kernel, prm, w.wall_list, n_wall, n_fluid, w.pair_start, w.pair_end,
+                           pairs, w.p_rho2, w.volume, near, near_r2, dim)
     if prm.fluid_pass:
         fluid_moments_pass(s.x, w.volume, s.m, s.kind, s.cell, w.cell_start, nx, nxy, kernel, prm, w.fluid_list,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near, dim)
@@ -326,4 +327,4 @@ def evaluate(s, w, n_fluid, n_wall, nx, nxy, kernel, terms, prm, planes, pairs, 
                             w.fluid_list, n_fluid, w.p_rho2, w.volume, dim)
     rates_pass(s.x, s.v, s.rho, s.p, s.m, s.kind, s.cell, w.cell_start, nx, nxy, kernel, terms, prm, w.shepard,
                w.cspm_inv, w.p_rho2, w.volume, s.drho, s.acc, s.de, w.fluid_list, n_fluid, near, near_r2, w.pair_start,
-               pairs, dim)
+               w.pair_end, pairs, dim)

@@ -72,8 +72,10 @@ class Work(NamedTuple):
     most_in_cell: np.ndarray  # (1,) the most particles in one cell (bounds a block's candidates)
     grid_cell: np.ndarray  # (n, dim) the cell of each particle along each axis of the whole grid, before the sort
     x_build: np.ndarray  # (n, dim) positions (in cell order) at which the pair lists were built
-    pair_start: np.ndarray  # (n + 1,) fluid particle i's pairs are pairs[pair_start[i]:pair_start[i + 1]],
-    # then wall particle j's (wall_list[j]) at pair_start[n_fluid + j]
+    pair_start: np.ndarray  # (n,) fluid particle i's pairs are pairs[pair_start[i]:pair_end[i]], then wall
+    # particle j's (wall_list[j]) at n_fluid + j
+    pair_end: np.ndarray  # (n,)
+    list_room: np.ndarray  # (2,) the room of a fluid particle's list and of a wall particle's in pairs
     kept: np.ndarray  # (5,) 1 if the latest time loop's sorted state and lists are still those of these arrays
     # (no sort since), then its list lengths and window strides: n_fluid, n_wall, nx, nxy (:func:`~.pairs.kept_state`)
 
@@ -87,8 +89,8 @@ def work_arrays(n: int, ncell: int, dim: int = 2) -> Work:
                 np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n), np.zeros((n, dim * dim)),
                 np.arange(n, dtype=np.int64), np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH), np.uint64),
                 np.zeros((numba.config.NUMBA_NUM_THREADS, NEAR_WIDTH)),
-                np.zeros(1, np.int64), np.zeros((n, dim), np.int32), np.zeros((n, dim)), np.zeros(n + 1, np.int64),
-                np.zeros(5, np.int64))
+                np.zeros(1, np.int64), np.zeros((n, dim), np.int32), np.zeros((n, dim)), np.zeros(n, np.int64),
+                np.zeros(n, np.int64), np.zeros(2, np.int64), np.zeros(5, np.int64))
 
 
 class ParticleArrays(NamedTuple):
