@@ -884,10 +884,9 @@ def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else(nam
 
     assert n_wall > 0
     for skip_kind in (-1, VIRTUAL):
-        rows = (w.near.shape[0], len(s.x))  # (room for every candidate)
-        pairs = call_with_literals(pairs_module.build_pairs, (15,), s.x, s.kind, s.cell, w.cell_start, nx, nxy,
+        pairs = call_with_literals(pairs_module.build_pairs, (14,), s.x, s.kind, s.cell, w.cell_start, nx, nxy,
                                    prm, skip_kind, w.fluid_list, n_fluid, w.wall_list, n_wall, w,
-                                   np.zeros(0, np.uint32), np.zeros(rows, w.near.dtype), dim)
+                                   np.zeros(0, np.uint32), dim)
         lists = [(w.pair_start[i], w.pair_end[i]) for i in range(n_fluid + n_wall)]
         assert all(0 <= lo <= hi <= len(pairs) for lo, hi in lists)
         assert all(hi <= lo_next for (_, hi), (lo_next, _) in zip(lists, lists[1:])), "lists overlap"

@@ -141,13 +141,13 @@ def fill_rooms(x, kind, cell, cell_start, nx, nxy, r2_list, only_kind, skip_kind
 
 @jit()
 def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, n_fluid, wall_list, n_wall, w, pairs,
-                near, dim):
+                dim):
     """The pair lists of the sorted state (positions ``x``), every particle within (1 + skin)
     support radii: of each fluid particle ``fluid_list[i]`` (not of kind ``skip_kind``), at
     ``w.pair_start[i]:w.pair_end[i]``; then of each dummy wall particle ``wall_list[j]`` (its
     fluid neighbours only: the wall pass sums over them), at ``n_fluid + j``. Returns ``pairs``,
-    or a longer array where it is too short for them. ``near``: a row per thread, as wide as
-    :func:`near_buffer` makes it. (The one pair-list builder.)
+    or a longer array where it is too short for them. ``w``: the work arrays (the lists' starts,
+    ends and rooms, the rows of :func:`near_buffer`). (The one pair-list builder.)
 
     Each list has a room of its own, as wide for every fluid particle (and for every wall
     particle), that the longest list of the latest build fitted in: one walk over the block of
@@ -155,6 +155,7 @@ def build_pairs(x, kind, cell, cell_start, nx, nxy, prm, skip_kind, fluid_list, 
     its room)."""
     radius = prm.support_radius * (1.0 + prm.skin)
     r2_list = radius * radius
+    near = near_buffer(w.near, w.most_in_cell, x.shape[0], dim)
     pairs = fill_rooms(x, kind, cell, cell_start, nx, nxy, r2_list, -1, skip_kind, fluid_list, n_fluid, 0, 0, w, 0,
                        pairs, near, dim)
     pairs = fill_rooms(x, kind, cell, cell_start, nx, nxy, r2_list, FLUID, -1, wall_list, n_wall, n_fluid,
@@ -237,9 +238,8 @@ def sort_as_built(own, dst, w, grid, prm, x_build, skip_kind, pairs, dim):
         a = w.perm[k]
         for d in range(dim):
             w.x_build[k, d] = x_build[a, d]
-    near = near_buffer(w.near, w.most_in_cell, w.x_build.shape[0], dim)
     pairs = build_pairs(w.x_build, dst.kind, dst.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
-                        w.wall_list, n_wall, w, pairs, near, dim)
+                        w.wall_list, n_wall, w, pairs, dim)
     return n_fluid, n_wall, nx, nxy, pairs
 
 
@@ -254,9 +254,8 @@ def ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs, n_fluid, n_wall, nx
         n_fluid, n_wall, nx, nxy = sort_into(s, s2, w, grid, prm, dim)
         s, s2 = s2, s
         w.x_build[:, :] = s.x
-        near = near_buffer(w.near, w.most_in_cell, s.x.shape[0], dim)
         pairs = build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
-                            w.wall_list, n_wall, w, pairs, near, dim)
+                            w.wall_list, n_wall, w, pairs, dim)
         return s, s2, n_fluid, n_wall, nx, nxy, pairs, 1
     clamp = prm.zero_negative_pressure != 0 and prm.fluid_pass == 0
     refresh_state(s.rho, s.p, s.m, s.kind, w.p_rho2, w.volume, prm, clamp)

@@ -243,7 +243,8 @@ RATES_CHUNK = 64
 
 @jit(vectorise=True)
 def fluid_rates_of(first, last, x, v, rho, p, m, kind, cell, cell_start, nx, nxy, kernel, terms, prm, shepard,
-                   cspm_inv, p_rho2, volume, drho, acc, de, fluid_list, near, near_r2, pair_start, pair_end, pairs, dim):
+                   cspm_inv, p_rho2, volume, drho, acc, de, fluid_list, near, near_r2, pair_start, pair_end, pairs,
+                   dim):
     """The rates of fluid particles ``fluid_list[first:last]`` (see :func:`rates_pass`), each
     written to its own rows of ``drho``, ``acc`` and ``de``. (A function of its own, called for
     a chunk of particles: the parallel loop then holds no vector, which Numba's parfor pass

@@ -133,9 +133,8 @@ def evaluate_once(own, grid, kernel, terms, dim, prm, s, w, planes, shepard_out,
                            n_fluid, w.div_r, w.shepard, w.rho_cspm, w.cspm_inv, near, dim)
     else:
         skip_kind = WALL if (terms & TERM_LENNARD_JONES) != 0 else -1
-        near = near_buffer(w.near, w.most_in_cell, s.x.shape[0], dim)
         pairs = build_pairs(s.x, s.kind, s.cell, w.cell_start, nx, nxy, prm, skip_kind, w.fluid_list, n_fluid,
-                            w.wall_list, n_wall, w, pairs, near, dim)
+                            w.wall_list, n_wall, w, pairs, dim)
         evaluate(s, w, n_fluid, n_wall, nx, nxy, kernel, terms, prm, planes, pairs, dim)
     for k in range(s.x.shape[0]):
         a = s.index[k]
