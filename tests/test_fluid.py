@@ -858,9 +858,10 @@ def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else(nam
     their cells): each fluid particle's list is exactly the set of particles within (1 + skin)
     support radii of it (all pairs, by brute force), itself left out, and with ``skip_kind``
     without that kind, in the order of the walk over its block of cells (rows of cells by y, then
-    z; within a row, cell order); no list holds an entry twice. (Counting and filling are separate
-    passes: a list filled short would hold stale entries, one filled long would overwrite its
-    neighbour's.)"""
+    z; within a row, cell order); no list holds an entry twice, and no two lists overlap. (Each
+    list fills a room of its own, and the rooms of a build start at 0 entries, so the lists are cut
+    and filled again in wider rooms: a list cut short would miss entries, one written past its room
+    would overwrite its neighbour's.)"""
     from sphlab._jit import call_with_literals
     from sphlab.neighbours import REACH
     from sphlab.schemes.wcsph import pairs as pairs_module, sort

@@ -74,7 +74,7 @@ class Work(NamedTuple):
     x_build: np.ndarray  # (n, dim) positions (in cell order) at which the pair lists were built
     pair_start: np.ndarray  # (n,) fluid particle i's pairs are pairs[pair_start[i]:pair_end[i]], then wall
     # particle j's (wall_list[j]) at n_fluid + j
-    pair_end: np.ndarray  # (n,)
+    pair_end: np.ndarray  # (n,) the end of each list (its start plus its length)
     list_room: np.ndarray  # (2,) the room of a fluid particle's list and of a wall particle's in pairs
     kept: np.ndarray  # (5,) 1 if the latest time loop's sorted state and lists are still those of these arrays
     # (no sort since), then its list lengths and window strides: n_fluid, n_wall, nx, nxy (:func:`~.pairs.kept_state`)
