@@ -859,7 +859,7 @@ def test_pair_lists_hold_every_particle_within_their_radius_and_nothing_else(nam
     support radii of it (all pairs, by brute force), itself left out, and with ``skip_kind``
     without that kind, in the order of the walk over its block of cells (rows of cells by y, then
     z; within a row, cell order); no list holds an entry twice, and no two lists overlap. (Each
-    list fills a room of its own, and the rooms of a build start at 0 entries, so the lists are cut
+    list fills a room of its own, and the rooms start at 0 entries after prepare, so the lists are cut
     and filled again in wider rooms: a list cut short would miss entries, one written past its room
     would overwrite its neighbour's.)"""
     from sphlab._jit import call_with_literals
