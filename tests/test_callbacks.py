@@ -67,15 +67,20 @@ def test_the_kinetic_energy_callback_of_the_docs_prints_the_energy_of_each_snaps
         assert float(printed_energy) == float(f"{energy:.6g}")
 
 
-def test_every_schedule_runs_when_it_says_and_none_changes_the_bits(tmp_path):
-    """With callbacks of every kind (one on the snapshots' times, one that does not land, one per
-    wall-time second, one between all calls, one at the end) the run writes the same bits as a
-    run with none; each ran when its schedule says."""
-    plain = sphlab.run(sphlab.load_case("dambreak", overrides=SMALL), out=tmp_path / "plain")
-    seen: dict[str, list] = {"on_times": [], "passing": [], "wall": [], "calls": [], "end": []}
-    sim = simulation_for(sphlab.load_case("dambreak", overrides=SMALL), tmp_path / "with", callbacks=[
+@pytest.mark.parametrize("dt", ["auto", 2.5e-4], ids=["cfl-step", "fixed-step"])
+def test_every_schedule_runs_when_it_says_and_none_changes_the_bits(tmp_path, dt):
+    """With callbacks of every kind (one on the snapshots' times, one that does not land, one
+    that stops at the first step reaching its times, one per wall-time second, one between all
+    calls, one at the end) the run writes the same bits as a run with none; each ran when its
+    schedule says. With the CFL step and with a fixed one (the clock counts those steps itself)."""
+    small = {**SMALL, "time.dt": dt}
+    plain = sphlab.run(sphlab.load_case("dambreak", overrides=small), out=tmp_path / "plain")
+    seen: dict[str, list] = {"on_times": [], "passing": [], "reaching": [], "wall": [], "calls": [], "end": []}
+    sim = simulation_for(sphlab.load_case("dambreak", overrides=small), tmp_path / "with", callbacks=[
         ("on_times", lambda s: seen["on_times"].append(s.t), TimeInterval(0.01)),
         ("passing", lambda s: seen["passing"].append(s.t), TimeInterval(0.004, land=False)),
+        ("reaching", lambda s: seen["reaching"].append((s.t, s.scheme.dt_last, s.steps)),
+         TimeInterval(0.002, land=False, reach=True)),
         ("wall", lambda s: seen["wall"].append(s.t), WallTimeInterval(1e-9)),
         ("calls", lambda s: seen["calls"].append(s.calls), EveryCall()),
         ("end", lambda s: seen["end"].append((s.t, (s.run_dir / "summary.json").is_file())), AtEnd()),
@@ -87,6 +92,12 @@ def test_every_schedule_runs_when_it_says_and_none_changes_the_bits(tmp_path):
     # after the call that passes a multiple of 4 ms (a call may pass two), never twice for one
     bins = [int(t / 0.004 + 1e-9) for t in seen["passing"]]
     assert 3 <= len(bins) <= 7 and bins == sorted(set(bins)) and bins[0] >= 1
+    # at every 2 ms, the first step that reaches it: the step before it was short of it (the
+    # snapshots' times, 10 ms apart, are landed on, and reached there exactly)
+    reaching = seen["reaching"]
+    assert len(reaching) == 15 and len({steps for _, _, steps in reaching}) == 15
+    for k, (t, dt_last, _) in enumerate(reaching, start=1):
+        assert t >= 0.002 * k * (1 - 1e-12) and t - dt_last < 0.002 * k, (k, t, dt_last)
     assert len(seen["wall"]) == sim.calls  # due after every call at this interval
     assert seen["calls"] == list(range(sim.calls + 1))  # before the first call, then after each
     assert seen["end"] == [(sim.t, True)]
@@ -100,6 +111,8 @@ def test_a_callback_named_twice_or_without_a_schedule_is_refused(tmp_path):
         sim.add_callback("mine", print, 0.01)
     with pytest.raises(ValueError, match="positive number of seconds"):
         TimeInterval(0.0)
+    with pytest.raises(ValueError, match="reach=True asks for land=False"):
+        TimeInterval(0.01, reach=True)
 
 
 class Counter:

@@ -191,6 +191,10 @@ class CaseDefinition:
         return None
 
     probe_every: float | None = None
+    probes_land: bool = True
+    """The loop lands on every probe time (the step before it cut to reach it); False: the probes
+    read the first step that reaches each probe time (within one step after it, which their
+    ``t`` column gives), and no step is cut for them."""
 
     def finish(self, sim) -> dict[str, Any]:
         """The case's metrics for summary.json (from the probe series, ``sim.probes``, and the

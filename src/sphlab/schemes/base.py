@@ -5,6 +5,7 @@ loop; the simulation knows it only through these methods (never by looking for a
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -37,8 +38,11 @@ class Scheme:
         """The time step the run used, for summary.json (a number, or a description)."""
         raise NotImplementedError
 
-    def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int) -> tuple[int, float]:
-        """Advance at most ``max_steps`` steps, to ``t_stop`` at the latest; (steps, new time)."""
+    def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int,
+                t_reach: float = math.inf) -> tuple[int, float]:
+        """Advance at most ``max_steps`` steps, to ``t_stop`` at the latest (the last step cut to
+        land on it), and no further than the first step that reaches ``t_reach`` (no step cut for
+        it); (steps, new time)."""
         raise NotImplementedError
 
     def extra_fields(self, particles: Particles) -> dict[str, np.ndarray]:

@@ -8,6 +8,7 @@ flags and constants as plain numbers.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -178,8 +179,9 @@ def _max_abs(values):
 
 @jit()
 def advance_heat(T, rate, runs, run_offsets, run_weights, rows, neighbours, weights,
-                 ghost, image, offset, scale, t0, dt, t_stop, max_steps, steady_tol):
-    """Advance up to ``max_steps`` Euler steps, to ``t_stop`` or to steady state.
+                 ghost, image, offset, scale, t0, dt, t_stop, max_steps, steady_tol, t_reach):
+    """Advance up to ``max_steps`` Euler steps, to ``t_stop`` (the last step cut to land on it), to
+    the first step that reaches ``t_reach`` or to steady state.
 
     Returns (steps taken, time reached, max |dT/dt| at the last rate evaluation, steady flag).
     Steady state: max over real particles of |dT/dt| below ``steady_tol`` (checked before a step).
@@ -187,7 +189,7 @@ def advance_heat(T, rate, runs, run_offsets, run_weights, rows, neighbours, weig
     steps = 0
     t = t0
     max_rate = np.inf
-    while steps < max_steps and t_stop - t > 1e-9 * dt:
+    while steps < max_steps and t_stop - t > 1e-9 * dt and t_reach - t > 1e-9 * dt:
         step = min(dt, t_stop - t)
         update_ghost_temperatures(T, ghost, image, offset, scale)
         conduction_rates(T, runs, run_offsets, run_weights, rows, neighbours, weights, rate)
@@ -281,14 +283,14 @@ class HeatConduction(Scheme):
     def divergence_hint(self) -> str:
         return f"Likely cause: time.dt above the stability limit {self.stable_dt():.3g} s; use time.dt = \"auto\"."
 
-    def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int):
+    def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int, t_reach: float = math.inf):
         threads = self.threads.pick()
         numba.set_num_threads(threads)
         tick = time.perf_counter()
         steps, t_new, max_rate, steady = advance_heat(
             particles.T, self.rate, *self.tables.arrays(),
             self.ghost, self.ghost_image, self.ghost_offset, self.ghost_scale,
-            t, self.dt, t_stop, max_steps, self.steady_tol)
+            t, self.dt, t_stop, max_steps, self.steady_tol, t_reach)
         if self.threads.calls > 1:  # the first call loads (or compiles) the loops
             self.threads.record(threads, time.perf_counter() - tick, steps)
         self.max_rate = float(max_rate)

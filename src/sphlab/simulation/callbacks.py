@@ -9,7 +9,9 @@ every compiled call the loop runs each callback whose schedule is due. A schedul
 * :class:`TimeInterval`: every so many seconds of simulated time; the loop lands on each of
   these times exactly (the time step is cut to reach it), or with ``land=False`` the callback
   runs after the first call that passes it (checkpoints: no extra stop, so writing them or not
-  leaves the solution untouched);
+  leaves the solution untouched), or with ``land=False, reach=True`` the call stops after the
+  first step that reaches each time and the callback runs there, within one step after it (the
+  3D dam break's gauges: no step is cut, so they leave the solution untouched too);
 * :class:`WallTimeInterval`: every so many seconds of wall time, after the call that passes it;
 * :class:`EveryCall`: between every two compiled calls (and once before the first);
 * :class:`AtEnd`: once, when a run that finished has written ``summary.json``.
@@ -32,25 +34,34 @@ from typing import Any, Callable
 @dataclass
 class TimeInterval:
     """Every ``every`` seconds of simulated time, the first at ``every``. ``land``: the loop stops
-    exactly at each time (else the callback runs after the call that passes it). The times are
-    ``n every`` counted from the start (``summed``: each the previous plus ``every``, as the
-    probes' times are made)."""
+    exactly at each time (else the callback runs after the call that passes it; with ``reach``,
+    the call stops after the first step that reaches the time, and the callback runs there). The
+    times are ``n every`` counted from the start (``summed``: each the previous plus ``every``,
+    as the probes' times are made)."""
 
     every: float
     land: bool = True
     summed: bool = False
+    reach: bool = False
     n: int = 1  # the number of the next time (counted form)
     next: float = math.nan  # the next time
 
     def __post_init__(self) -> None:
         if not self.every > 0:
             raise ValueError(f"TimeInterval(every={self.every!r}): the interval must be a positive number of seconds")
+        if self.land and self.reach:
+            raise ValueError("TimeInterval(land=True, reach=True): a time the loop lands on is reached; "
+                             "reach=True asks for land=False")
         if math.isnan(self.next):
             self.next = self.every
 
     def stop_time(self) -> float:
         """The time the loop must land on next (infinite where it does not land)."""
         return self.next if self.land else math.inf
+
+    def reach_time(self) -> float:
+        """The time the next call must reach, with no step cut (infinite unless ``reach``)."""
+        return self.next if self.reach else math.inf
 
     def due(self, sim) -> bool:
         if self.land:
@@ -61,6 +72,8 @@ class TimeInterval:
         """The callback ran at ``sim.t``: the schedule moves to the time after it."""
         if self.summed:
             self.next += self.every
+            while not self.land and sim.t >= self.next * (1 - 1e-12):  # a step passed several times
+                self.next += self.every
         elif self.land:
             self.n += 1
             self.next = self.every * self.n
@@ -161,6 +174,11 @@ class Callbacks:
     def next_stop(self, t_end: float) -> float:
         """The time the next compiled calls advance to: the earliest landing time, or the end."""
         return min([t_end] + [c.schedule.stop_time() for c in self.by_name.values()])
+
+    def next_reach(self) -> float:
+        """The earliest time a call must stop at the first step that reaches (infinite if none)."""
+        return min([math.inf] + [c.schedule.reach_time() for c in self.by_name.values()
+                                 if hasattr(c.schedule, "reach_time")])
 
     def between_calls(self, sim) -> None:
         """Run every callback that is due now, in order."""

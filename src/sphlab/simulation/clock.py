@@ -38,25 +38,33 @@ class StepClock:
     def restore(self, state: dict) -> None:
         self.anchor_t, self.anchor_steps = float(state["anchor_t"]), int(state["anchor_steps"])
 
-    def advance(self, scheme, particles, t: float, t_stop: float) -> tuple[int, float, bool]:
-        """One compiled call from ``t`` towards ``t_stop``; returns (steps taken, the new time,
-        t_stop reached)."""
+    def advance(self, scheme, particles, t: float, t_stop: float, t_reach: float = math.inf
+                ) -> tuple[int, float, bool]:
+        """One compiled call from ``t`` towards ``t_stop``, ending after the first step that
+        reaches ``t_reach`` if that comes first (no step is cut for it); returns (steps taken,
+        the new time, t_stop reached)."""
         if self.dt_fixed > 0:
-            return self._advance_fixed(scheme, particles, t_stop)
-        steps, t = scheme.advance(particles, t, t_stop, self.steps_per_call)
+            return self._advance_fixed(scheme, particles, t_stop, t_reach)
+        if t_reach < math.inf:
+            steps, t = scheme.advance(particles, t, t_stop, self.steps_per_call, t_reach=t_reach)
+        else:
+            steps, t = scheme.advance(particles, t, t_stop, self.steps_per_call)
         steps, t = int(steps), float(t)
         reached = t_stop - t <= 1e-12
         if steps == 0 and not reached and not scheme.finished:
             raise RuntimeError(f"the scheme made no progress at t = {t:g} s")
         return steps, t, reached
 
-    def _advance_fixed(self, scheme, particles, t_stop: float) -> tuple[int, float, bool]:
-        """Whole steps only (``steps_per_call`` of them, with a target half a step beyond the last),
-        and the remainder to the event, if any, as one separate short step."""
+    def _advance_fixed(self, scheme, particles, t_stop: float, t_reach: float) -> tuple[int, float, bool]:
+        """Whole steps only (``steps_per_call`` of them, or those that reach ``t_reach``, with a
+        target half a step beyond the last), and the remainder to the event, if any, as one
+        separate short step."""
         dt = self.dt_fixed
         full = max(int(math.floor((t_stop - self.anchor_t) / dt + 1e-9)), 0)  # whole steps from the last event
         t0 = self.anchor_t + self.anchor_steps * dt
         k = min(self.steps_per_call, full - self.anchor_steps)
+        if t_reach < math.inf:
+            k = min(k, max(int(math.ceil((t_reach - t0) / dt - 1e-9)), 1))
         if k > 0:
             steps, _ = scheme.advance(particles, t0, t0 + (k + 0.5) * dt, k)
             steps = int(steps)

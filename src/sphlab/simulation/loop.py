@@ -194,8 +194,9 @@ class Simulation:
             if self.t >= self.case.t_end or self.scheme.finished:
                 break
             self.t_stop = self.callbacks.next_stop(self.case.t_end)
+            t_reach = self.callbacks.next_reach()
             tick = time.perf_counter()
-            steps, self.t, reached = self.clock.advance(self.scheme, self.particles, self.t, self.t_stop)
+            steps, self.t, reached = self.clock.advance(self.scheme, self.particles, self.t, self.t_stop, t_reach)
             self.last_call_s = time.perf_counter() - tick
             self._size_calls(steps)
             self.steps += steps

@@ -40,7 +40,8 @@ class DivergenceGuard:
 
 class Probes:
     """What the case measures (:meth:`~sphlab.cases.base.CaseDefinition.probe`) every
-    ``probe_every`` of simulated time, at t = 0 and at the end, kept in ``sim.probes``
+    ``probe_every`` of simulated time (landed on, or where ``probes_land`` is False at the first
+    step that reaches each time), at t = 0 and at the end, kept in ``sim.probes``
     (:class:`~.probes.ProbeRecorder`, whose series a checkpoint carries)."""
 
     def __init__(self, recorder):
@@ -59,8 +60,9 @@ class Probes:
         self.recorder.restore(state)
 
     @staticmethod
-    def schedule(every: float) -> TimeInterval:
-        return TimeInterval(every, summed=True)
+    def schedule(every: float, land: bool = True) -> TimeInterval:
+        """Every ``every`` s, landed on, or (``land=False``) at the first step that reaches it."""
+        return TimeInterval(every, land=land, summed=True, reach=not land)
 
 
 class Snapshots:
@@ -144,7 +146,8 @@ def add_run_parts(sim, progress: bool) -> dict[str, Any]:
     sim.add_callback("divergence_guard", parts["divergence_guard"], EveryCall())
     if case.definition.probe_every:
         parts["probes"] = Probes(sim.probes)
-        sim.add_callback("probes", parts["probes"], Probes.schedule(case.definition.probe_every))
+        sim.add_callback("probes", parts["probes"],
+                         Probes.schedule(case.definition.probe_every, case.definition.probes_land))
     parts["snapshots"] = Snapshots()
     sim.add_callback("snapshots", parts["snapshots"], TimeInterval(case.output.every))
     every, auto = Checkpoints.interval(case.output.checkpoint_every, case.t_end)

@@ -21,7 +21,10 @@ Gauges (:mod:`.sensors`): H1-H4 on vertical lines at y = 0.5 and x = ``probes.he
 P1-P4 on the front face (z = 0.021, 0.061, 0.101, 0.141), P5-P8 on the top (x = 0.8035, 0.7635,
 0.7235, 0.6835), all on the box's centre line in y (SPHERIC Fig. 7 puts them about 0.03 m to
 either side of it: less than a particle spacing at the default dx = 5 cm, about one at 3 cm).
-Every 1 ms of simulated time into ``probes/heights.csv`` and ``probes/pressures.csv``.
+Every 1 ms of simulated time into ``probes/heights.csv`` and ``probes/pressures.csv``, each row
+read at the first step that reaches its millisecond (its ``t``, less than one step after it): a
+step cut to land on every millisecond would add a step in most of them (a CFL step of 0.2-0.5
+ms), and a reading a fraction of a step late moves a 10 ms mean by less than the step itself.
 """
 
 from __future__ import annotations
@@ -193,6 +196,7 @@ class DamBreak3DCase(CaseDefinition):
 
     # -- probes ----------------------------------------------------------------------------------
     probe_every = 0.001
+    probes_land = False  # each row at the first step that reaches its millisecond (the module's docstring)
 
     def probe(self, sim) -> dict[str, dict[str, float]]:
         """The water heights H1-H4 (m) and the pressures P1-P8 (Pa) (:mod:`.sensors`)."""

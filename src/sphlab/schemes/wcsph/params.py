@@ -120,7 +120,8 @@ class GridShape(NamedTuple):
 
 class Span(NamedTuple):
     """What one compiled call is asked for: from ``t0`` up to ``max_steps`` steps or to ``t_stop``
-    (s), with the step ``dt_fixed`` (0: the CFL step); ``rates_ready``: the latest rates are those
+    (s), or to the first step that reaches ``t_reach`` (s, no step cut for it), with the step
+    ``dt_fixed`` (0: the CFL step); ``rates_ready``: the latest rates are those
     of the state (the predictor-corrector reuses them); ``moments_only``: no step, the free-surface
     indicator and flags of the state as it is (a snapshot's fields)."""
 
@@ -130,3 +131,4 @@ class Span(NamedTuple):
     dt_fixed: float
     rates_ready: bool
     moments_only: bool = False
+    t_reach: float = np.inf

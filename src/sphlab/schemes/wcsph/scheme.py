@@ -167,7 +167,7 @@ class WeaklyCompressible(Scheme):
             raise RuntimeError(f"the pair lists' skin is {self.params.skin!r}, the cells were made for "
                                f"{self._grid_skin!r}: call prepare() after changing it")
 
-    def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int):
+    def advance(self, particles: Particles, t: float, t_stop: float, max_steps: int, t_reach: float = math.inf):
         self._check_skin()
         threads = self.threads.pick()
         numba.set_num_threads(threads)
@@ -175,7 +175,7 @@ class WeaklyCompressible(Scheme):
         steps, t_new, dt_last, dt_min, self.pairs, builds, swapped = call_with_literals(
             advance_fluid, LITERALS, self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
             particles.dim, self.params, self.state, self.state2, self.work, self.planes,
-            Span(t, t_stop, max_steps, self.dt_fixed, self.rates_ready, False), self.x_build, self.pairs)
+            Span(t, t_stop, max_steps, self.dt_fixed, self.rates_ready, False, t_reach), self.x_build, self.pairs)
         self.list_builds += int(builds)
         if swapped:  # the call's sorted state ended in the other buffer: the next call continues from it
             self.state, self.state2 = self.state2, self.state
@@ -225,7 +225,7 @@ class WeaklyCompressible(Scheme):
         call_with_literals(
             advance_fluid, LITERALS, self.own_arrays(particles), self.grid_shape, self.kernel.code, self.terms,
             particles.dim, self.params, self.state, self.state2, self.work, self.planes,
-            Span(0.0, 0.0, 0, self.dt_fixed, self.rates_ready, True), self.x_build, self.pairs)
+            Span(0.0, 0.0, 0, self.dt_fixed, self.rates_ready, True, math.inf), self.x_build, self.pairs)
 
     def extra_fields(self, particles: Particles) -> dict:
         if not self.params.fluid_pass:

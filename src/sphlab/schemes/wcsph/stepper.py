@@ -79,7 +79,7 @@ def advance_fluid(own, grid, kernel, terms, dim, prm, s, s2, w, planes, span, x_
         builds += built
         swapped ^= built == 1
         evaluate(s, w, n_fluid, n_wall, nx, nxy, kernel, terms, prm, planes, pairs, dim)  # rates at the initial state
-    while steps < max_steps and t_stop - t > 1e-12:
+    while steps < max_steps and t_stop - t > 1e-12 and span.t_reach - t > 1e-12:
         if integrator != PREDICTOR_CORRECTOR:  # the rates of the state at the start of the step
             s, s2, n_fluid, n_wall, nx, nxy, pairs, built = ready_to_evaluate(s, s2, w, grid, prm, skip_kind, pairs,
                                                                               n_fluid, n_wall, nx, nxy, dim)
