@@ -153,3 +153,17 @@ def test_a_callbacks_state_and_schedule_survive_a_kill_and_a_resume(tmp_path):
     resumed = sphlab.resume(tmp_path / "split", callbacks=[("counter", again, TimeInterval(0.005))])
     assert again.times == whole.times  # its state from the checkpoint, then the rest of the times
     assert snapshot_digest(resumed.run_dir) == snapshot_digest(one_go.run_dir)
+
+
+def test_the_stepping_time_ends_before_the_metrics(tmp_path, monkeypatch):
+    """``stepping_s`` (the solver time the benchmarks compare with peers) is the loop and the
+    snapshots' writes it waits for, not the case's metrics after it: with metrics that take
+    0.5 s, the run's wall time holds them and its stepping time does not (a few steps of a
+    small dam break after its first call, which loads or compiles the kernels, take a few ms)."""
+    import time as clock
+    case = sphlab.load_case("dambreak", overrides={**SMALL, "time.t_end": 0.005})
+    finish = case.definition.finish
+    monkeypatch.setattr(type(case.definition), "finish", lambda self, sim: (clock.sleep(0.5), finish(sim))[1])
+    summary = sphlab.run(case, out=tmp_path / "run").summary
+    assert summary["wall_s"] - summary["stepping_s"] >= 0.5
+    assert summary["stepping_s"] - summary["first_call_s"] < 0.5

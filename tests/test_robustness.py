@@ -318,3 +318,33 @@ def test_a_3d_divergence_names_each_particle_by_its_three_coordinates():
     message = describe_divergence(p, what, where, 7, 0.01, "")
     x, y, z = p.x[k]
     assert f"id {p.id[k]} at ({x:.4g}, {y:.4g}, {z:.4g}) m" in message, message
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_guard_finds_each_kind_of_divergence_and_passes_a_sound_state(dim):
+    """The guard's compiled first pass and the NumPy checks behind it: a sound state passes; a
+    NaN in any particle's velocity (a wall particle's here), a fluid particle beyond the domain
+    (not a wall particle: walls may lie outside it) and a fluid density outside the band are each
+    found, at that particle."""
+    import sphlab
+    from sphlab.simulation.guard import find_divergence
+    case = sphlab.load_case("tank", {"geometry.dim": dim, "geometry.np": 6})
+    p, band = case.particles, case.scheme.density_band
+    lower, upper = case.domain
+    assert find_divergence(p, case.domain, band) is None
+    fluid, wall = np.flatnonzero(p.kind == FLUID), np.flatnonzero(p.kind != FLUID)
+    changes = [("v", wall[3], 0, np.nan, "velocity is not finite"),
+               ("x", fluid[2], dim - 1, np.max(upper) + 1.0, "particles left the domain"),
+               ("rho", fluid[4], None, band[0] * 0.5, "density outside")]
+    for name, k, d, value, expected in changes:
+        arr = getattr(p, name)
+        kept = arr[k].copy()
+        if d is None:
+            arr[k] = value
+        else:
+            arr[k, d] = value
+        what, where = find_divergence(p, case.domain, band)
+        assert what.startswith(expected) and list(where) == [k], (name, what, where)
+        arr[k] = kept
+    p.x[wall[0], 0] = np.min(lower) - 1.0  # a wall particle outside the domain is no divergence
+    assert find_divergence(p, case.domain, band) is None

@@ -21,7 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ._data import read_table
+from ._data import read_numbers
 
 HEIGHTS = ("H1", "H2", "H3", "H4")
 PRESSURES = tuple(f"P{i}" for i in range(1, 9))
@@ -40,7 +40,7 @@ def measured(sensor: str) -> tuple[np.ndarray, np.ndarray]:
     """(t in s, value in m or Pa) of one measured signal, ``"H1"`` ... ``"P8"``."""
     if sensor not in SENSORS:
         raise ValueError(f"unknown sensor {sensor!r}; accepted: {', '.join(SENSORS)}")
-    table = read_table(f"spheric2_kleefsman2005_{sensor}.csv")
+    table = read_numbers(f"spheric2_kleefsman2005_{sensor}.csv")
     unit = "m" if sensor.startswith("H") else "Pa"
     return np.asarray(table["t_s"], float), np.asarray(table[f"{sensor}_{unit}"], float)
 

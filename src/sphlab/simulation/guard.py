@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._jit import jit
 from ..io.run_folder import LAST_GOOD_NAME
 from ..io.snapshots import SNAPSHOT_DIR
 from ..particles import FLUID, Particles
@@ -15,16 +16,38 @@ from ..particles import FLUID, Particles
 REPLAY_MAX_STEPS = 20_000  # a failing call is replayed step by step up to this many steps
 
 
+@jit()
+def state_is_sound(x, v, rho, p, T, kind, lower, upper, rho_lo, rho_hi):
+    """True if every value is finite, every fluid particle inside [lower, upper] and its density
+    within [rho_lo, rho_hi]: the checks of :func:`find_divergence` in one compiled pass, which
+    the NumPy ones that say what and where follow only when it fails."""
+    sound = True
+    for a in range(x.shape[0]):
+        finite = np.isfinite(rho[a]) and np.isfinite(p[a]) and np.isfinite(T[a])
+        for d in range(x.shape[1]):
+            finite = finite and np.isfinite(x[a, d]) and np.isfinite(v[a, d])
+        sound = sound and finite
+        if kind[a] == FLUID:
+            for d in range(x.shape[1]):
+                sound = sound and lower[d] <= x[a, d] <= upper[d]
+            sound = sound and rho_lo <= rho[a] <= rho_hi
+    return sound
+
+
 def find_divergence(particles: Particles, domain, density_band) -> tuple[str, np.ndarray] | None:
     """What is wrong with the state and at which particles (rows), or None."""
     p = particles
+    lower, upper = domain
+    rho_lo, rho_hi = density_band if density_band is not None else (-np.inf, np.inf)
+    if state_is_sound(p.x, p.v, p.rho, p.p, p.T, p.kind, np.asarray(lower, float) * np.ones(p.dim),
+                      np.asarray(upper, float) * np.ones(p.dim), float(rho_lo), float(rho_hi)):
+        return None
     fluid = p.kind == FLUID
     for name, arr in (("position", p.x), ("velocity", p.v), ("density", p.rho), ("pressure", p.p),
                       ("temperature", p.T)):
         bad = ~np.isfinite(arr if arr.ndim == 1 else arr.sum(axis=1))
         if np.any(bad):
             return f"{name} is not finite", np.flatnonzero(bad)
-    lower, upper = domain
     outside = fluid & np.any((p.x < lower) | (p.x > upper), axis=1)
     if np.any(outside):
         return "particles left the domain", np.flatnonzero(outside)

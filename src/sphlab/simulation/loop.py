@@ -113,6 +113,7 @@ class Simulation:
         self._signals = SignalFlag(lambda: self.checkpoint_path)
         self.wall_s_before = 0.0  # wall time of the earlier sessions of a resumed run
         self.stepping_s_before = 0.0
+        self.stepping_end: float | None = None  # when the time stepping ended (see _finish)
         self.snapshots = SnapshotWriter(self.outputs, self._writing)
         self.clock = StepClock.aiming_at(call_wall_s)
         self.callbacks = Callbacks()
@@ -228,6 +229,9 @@ class Simulation:
         if ok:
             self.snapshots.write(self.particles, self.scheme, self.t, self.steps)  # the final state
             self.snapshots.wait_snapshots()
+        # the time stepping ends here: the loop and the snapshots' writes it waits for (the
+        # metrics and outputs after it are the case's post-processing)
+        self.stepping_end = time.perf_counter()
         metrics = {}
         if ok:
             with self._writing(self.run_dir / "probes"):

@@ -19,7 +19,7 @@ def run_summary(sim, metrics: dict[str, Any]) -> dict[str, Any]:
         "steps": sim.steps,
         "t_end": sim.t,
         "wall_s": sim.wall_s_before + (now - sim.wall_start),
-        "stepping_s": sim.stepping_s_before + (now - sim.stepping_start),
+        "stepping_s": sim.stepping_s_before + ((sim.stepping_end or now) - sim.stepping_start),
         "first_call_s": sim.compile_s,
         "status": sim.status,
         "dt": sim.scheme.dt_used(),
