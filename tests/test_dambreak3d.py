@@ -110,7 +110,10 @@ def test_the_case_is_built_as_specified():
     assert info["water_volume"] == pytest.approx(1.228 * 0.55, rel=1e-12)
     assert fluid[:, 0].min() > 1.992 and fluid[:, 0].max() < 3.22 and fluid[:, 2].max() < 0.55
     assert fluid[:, 0].min() - 1.992 == pytest.approx(0.5 * 1.228 / round(1.228 / 0.05), rel=1e-9)
-    assert info["kernel"] == "quintic_spline" and info["h"] == pytest.approx(0.05)
+    assert info["kernel"] == "wendland_c2" and info["h"] == pytest.approx(1.3 * 0.05)  # PySPH's kernel and h
+    assert info["support_radius"] == pytest.approx(2.6 * 0.05)
+    quintic = sphlab.load_case("dambreak3d", overrides={"geometry.dx": 0.05, "physics.kernel": "quintic_spline"})
+    assert quintic.info["h"] == pytest.approx(0.05) and quintic.info["support_radius"] == pytest.approx(0.15)
     walls = p.x[p.kind != 0]
     box = walls[(walls[:, 2] > 0) & (walls[:, 0] > 0) & (walls[:, 0] < 3.22) & (walls[:, 1] > 0) & (walls[:, 1] < 1)]
     assert box[:, 0].min() > 0.6635 and box[:, 0].max() < 0.8245 and box[:, 2].max() < 0.161
@@ -132,8 +135,8 @@ def coarse_run(tmp_path_factory):
 def test_the_coarse_form_meets_its_limits_against_the_measurements(coarse_run):
     """The coarse form against MARIN's data, with the limits of ``acceptance.py`` for a run
     shorter than 6 s (``sphlab validate dambreak3d --quick``). At dx = 5 cm, 11 particles over
-    the column's height, the front arrives late: H3 is wet 0.056 s, H2 0.037 s and the P1 peak
-    comes 0.058 s after the experiment's (measured); the limits are 0.08 s (H3, P1) and 0.06 s
+    the column's height, the front arrives late: H3 is wet 0.057 s, H2 0.038 s and the P1 peak
+    comes 0.034 s after the experiment's (measured); the limits are 0.08 s (H3, P1) and 0.06 s
     (H2, as in the full run). The heights' NRMSE up to 0.6 s (H2 0.10, H4 0.054 measured) must
     stay below 0.15 and 0.08. No water leaves the tank."""
     from sphlab.validate import check_run, format_table

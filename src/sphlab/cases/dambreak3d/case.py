@@ -9,8 +9,10 @@ Adami dummy walls (three layers) around the tank and a solid box of dummy partic
 preset of the 2D dam break: the predictor-corrector, density diffusion (Fourtakas et al.
 2019), laminar viscosity, but alpha = 0.02 (the 2D preset's 0.1 is, at h = dx and c0 = 33 m/s,
 an artificial kinematic viscosity of about alpha h c0 / 10 = 0.016 m^2/s at dx = 0.05 m, which
-slows the front: docs/dambreak3d.md); the quintic spline at h = dx (the 3D kernel of sphlab,
-see docs/tank.md); c0 = 10 sqrt(2 g H) (H = 0.55 m, the column).
+slows the front: docs/dambreak3d.md); the Wendland C2 kernel at h = 1.3 dx (support 2.6 dx, the
+kernel and h of PySPH's dam_break_3d: against the quintic spline at h = dx, sphlab's 3D kernel
+elsewhere, a third fewer neighbours and steps 1.3 times longer, and closer to the measurements on
+the box's front face, docs/dambreak3d.md); c0 = 10 sqrt(2 g H) (H = 0.55 m, the column).
 
 Each axis of the tank, the column and the box is split into whole cells of a spacing within
 half a cell of ``geometry.dx`` (3.22 m at dx = 0.04 m: 80 cells of 0.04025 m), so that every
@@ -79,6 +81,24 @@ def parse_positions(text: str, key: str) -> list[float]:
     return values
 
 
+AUTO_KERNEL = "wendland_c2"
+AUTO_SUPPORT_DX = 2.6
+"""``physics.kernel = "auto"``: the Wendland C2 kernel (Wendland 1995) at h = 1.3 dx, as PySPH's
+dam_break_3d runs it (``hdx = 1.3``, its Wendland kernel). Against the quintic spline at h = dx
+(the 3D kernel of the other cases): fewer neighbours (a support of 2.6 dx, not 3 dx), longer
+steps (the CFL step grows with h), the heights as close to the measurements and the front face
+closer (docs/dambreak3d.md, "The kernel")."""
+
+
+def with_auto_kernel(params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` with ``physics.kernel = "auto"`` made :data:`AUTO_KERNEL`, and its support
+    :data:`AUTO_SUPPORT_DX` where ``physics.support_dx`` is "auto" too."""
+    if params["physics.kernel"] != "auto":
+        return params
+    support = AUTO_SUPPORT_DX if params["physics.support_dx"] == "auto" else params["physics.support_dx"]
+    return {**params, "physics.kernel": AUTO_KERNEL, "physics.support_dx": support}
+
+
 class DamBreak3DCase(CaseDefinition):
     name = "dambreak3d"
     acceptance = validation.CRITERIA
@@ -90,7 +110,7 @@ class DamBreak3DCase(CaseDefinition):
             "time.t_end": common("time.t_end", 6.0, "SPHERIC: 6 s"),
             "time.integrator": FLUID_INTEGRATOR,
             "output.every": common("output.every", 0.2),
-            "physics.kernel": Param("auto", 'Smoothing kernel; "auto": the quintic spline at h = dx.',
+            "physics.kernel": Param("auto", 'Smoothing kernel; "auto": the Wendland C2 kernel at h = 1.3 dx.',
                                     choices=("auto",) + COMMON_SCHEMA["physics.kernel"].choices),
         },
         {
@@ -110,6 +130,10 @@ class DamBreak3DCase(CaseDefinition):
             "probes.heights_x": Param("0.496,0.992,1.488,2.638", "x of the height gauges H1-H4 (m), at y = half "
                                       "the tank width.", kind="str"),
             **FLUID_SCHEMA,
+            "physics.support_dx": Param("auto", 'Kernel support radius in units of dx; "auto": 2.6 dx for the '
+                                        'Wendland C2 kernel of physics.kernel = "auto" (h = 1.3 dx), else the 3D '
+                                        'support of the other cases (the quintic spline 3 dx, h = dx; 2 dx for the '
+                                        'others).', kind="float_or_auto", low=1.0, high=6.0),
             "physics.c0": Param("auto", 'Reference speed of sound; "auto": 10 sqrt(2 g H).', kind="float_or_auto",
                                 low=0.0, low_open=True, unit="m/s"),
             "physics.artificial_viscosity.alpha": Param(0.02, "Monaghan artificial viscosity alpha (paper eq. 8).",
@@ -152,7 +176,7 @@ class DamBreak3DCase(CaseDefinition):
         column_length, column_height = params["geometry.column_length"], params["geometry.column_height"]
         g = params["physics.gravity"]
         # c0 = 10 sqrt(2 g H): fluid_model takes 10 sqrt(g height)
-        model, kernel = fluid_model(params, dx=dx, height=2.0 * column_height, gravity=g, dim=3)
+        model, kernel = fluid_model(with_auto_kernel(params), dx=dx, height=2.0 * column_height, gravity=g, dim=3)
         eos, h = model.eos, model.smoothing.h
         layers = params["boundary.layers"]
 
