@@ -153,8 +153,9 @@ def test_the_coarse_form_meets_its_limits_against_the_measurements(coarse_run):
 
 def test_the_coarse_form_writes_its_probes_figures_and_paraview_files(coarse_run):
     """Probes every 1 ms (``t,H1..H4`` and ``t,P1..P8``), each read at the first step that
-    reaches its millisecond (less than the largest step after it: at dx = 5 cm the CFL step is
-    at most 0.6 ms), the figures, ParaView files with z and the box's particles."""
+    reaches its millisecond, so less than the largest step after it (the CFL step C h / (c0 +
+    max |v|) is at most C h / c0: 0.79 ms at dx = 5 cm), the figures, ParaView files with z and
+    the box's particles."""
     import meshio
     from sphlab.io.export import read_pvd
     from sphlab.io.run_folder import read_probe
@@ -165,7 +166,10 @@ def test_the_coarse_form_writes_its_probes_figures_and_paraview_files(coarse_run
     assert list(pressures) == ["t"] + [f"P{i}" for i in range(1, 9)]
     assert np.array_equal(heights["t"], pressures["t"]) and len(heights["t"]) == 601
     late = heights["t"][1:-1] - 1e-3 * np.arange(1, 600)  # (the last row is the end, t = 0.6 s)
-    assert late.min() >= -1e-15 and late.max() < 6e-4
+    info = coarse_run.summary["info"]
+    largest_step = coarse_run.case.params["time.cfl"] * info["h"] / info["c0"]
+    assert late.min() >= -1e-15 and late.max() < largest_step
+    assert np.count_nonzero(late > 1e-6) > 300  # most rows after their millisecond: no step was cut for them
     assert heights["H4"][0] == pytest.approx(0.55, abs=0.01)  # H4 stands in the column
     assert np.all(heights["H1"][:100] == 0.0) and np.all(pressures["P1"][:100] == 0.0)  # dry before the front
     plots = {p.name for p in (run_dir / "plots").glob("*.png")}
