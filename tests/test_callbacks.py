@@ -150,9 +150,18 @@ def test_a_callbacks_state_and_schedule_survive_a_kill_and_a_resume(tmp_path):
         sim.run()
     assert 0 < len(first.times) < len(whole.times)
     again = Counter()
-    resumed = sphlab.resume(tmp_path / "split", callbacks=[("counter", again, TimeInterval(0.005))])
+    # a callback new at the resume, on times that stop the calls where they reach them: its times
+    # before the resume are due at once (they once ended the run with "no progress"), then one
+    # at each later multiple of 4 ms; it changes no bit either
+    reaching = Counter()
+    resumed = sphlab.resume(tmp_path / "split", callbacks=[("counter", again, TimeInterval(0.005)),
+                                                           ("reaching", reaching, TimeInterval(0.004, land=False,
+                                                                                                reach=True))])
     assert again.times == whole.times  # its state from the checkpoint, then the rest of the times
     assert snapshot_digest(resumed.run_dir) == snapshot_digest(one_go.run_dir)
+    t_resume = reaching.times[0]
+    assert t_resume >= 0.02 and [int(t / 0.004 + 1e-9) for t in reaching.times[1:]] == list(
+        range(int(t_resume / 0.004 + 1e-9) + 1, 11))
 
 
 def test_the_stepping_time_ends_before_the_metrics(tmp_path, monkeypatch):
@@ -167,3 +176,18 @@ def test_the_stepping_time_ends_before_the_metrics(tmp_path, monkeypatch):
     summary = sphlab.run(case, out=tmp_path / "run").summary
     assert summary["wall_s"] - summary["stepping_s"] >= 0.5
     assert summary["stepping_s"] - summary["first_call_s"] < 0.5
+
+
+def test_the_plate_stops_at_the_first_step_that_reaches_a_time():
+    """The heat scheme's compiled loop with a time to reach (``t_reach``): it stops at the first
+    step at or past it, the step before short of it, and no step is cut (the plate's steps are
+    all of the fixed dt); without one it runs to its end time."""
+    case = sphlab.load_case("plate", overrides={"geometry.np": 20})
+    scheme, p = case.scheme, case.particles
+    scheme.prepare(p)
+    scheme.set_dt(None)
+    dt = scheme.dt
+    steps, t = scheme.advance(p, 0.0, 1.0, 10**6, t_reach=7.5 * dt)
+    assert steps == 8 and t == pytest.approx(8 * dt, rel=1e-12)
+    steps, t = scheme.advance(p, t, 20 * dt, 10**6)
+    assert steps == 12 and t == pytest.approx(20 * dt, rel=1e-12)

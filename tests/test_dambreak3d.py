@@ -34,6 +34,18 @@ def test_the_measured_signals_carry_the_workbook_labels():
         spheric2.measured("P9")
 
 
+def test_the_measured_signals_read_the_same_values_by_either_reader():
+    """The fast reader of the measured signals (``read_numbers``, numpy.loadtxt) gives every
+    value of the general one (``read_table``, numpy.genfromtxt), for all twelve sensors."""
+    from sphlab.reference._data import read_numbers, read_table
+    for sensor in spheric2.SENSORS:
+        name = f"spheric2_kleefsman2005_{sensor}.csv"
+        fast, table = read_numbers(name), read_table(name)
+        assert list(fast) == list(table.dtype.names)
+        for column, values in fast.items():
+            assert values.dtype == np.float64 and np.array_equal(values, table[column].astype(float)), column
+
+
 def test_nrmse_is_zero_on_the_measurement_and_grows_with_a_shift():
     """The NRMSE of the measured signal against itself is 0; of the signal 10 % too large it is
     0.1 times its RMS over its range; a copy late by 50 ms scores worse than one late by 10 ms."""

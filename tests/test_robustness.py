@@ -322,18 +322,28 @@ def test_a_3d_divergence_names_each_particle_by_its_three_coordinates():
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_the_guard_finds_each_kind_of_divergence_and_passes_a_sound_state(dim):
-    """The guard's compiled first pass and the NumPy checks behind it: a sound state passes; a
-    NaN in any particle's velocity (a wall particle's here), a fluid particle beyond the domain
-    (not a wall particle: walls may lie outside it) and a fluid density outside the band are each
-    found, at that particle."""
+    """The guard's compiled first pass (``state_is_sound``) and the NumPy checks behind it, each
+    on its own: a sound state passes both; a NaN in any particle's position, velocity, density,
+    pressure or temperature (a wall particle's or a fluid particle's), a fluid particle beyond the
+    domain and a fluid density outside the band fail both, and the NumPy checks name that
+    particle; a wall particle beyond the domain is no divergence (walls may lie outside it)."""
     import sphlab
     from sphlab.simulation.guard import find_divergence
+    from sphlab.simulation.soundness import state_is_sound
     case = sphlab.load_case("tank", {"geometry.dim": dim, "geometry.np": 6})
     p, band = case.particles, case.scheme.density_band
-    lower, upper = case.domain
-    assert find_divergence(p, case.domain, band) is None
+    lower, upper = (np.asarray(b, float) * np.ones(dim) for b in case.domain)
+
+    def sound():
+        return state_is_sound(p.x, p.v, p.rho, p.p, p.T, p.kind, lower, upper, float(band[0]), float(band[1]))
+
+    assert sound() and find_divergence(p, case.domain, band) is None
     fluid, wall = np.flatnonzero(p.kind == FLUID), np.flatnonzero(p.kind != FLUID)
-    changes = [("v", wall[3], 0, np.nan, "velocity is not finite"),
+    changes = [("x", wall[1], 0, np.nan, "position is not finite"),
+               ("v", wall[3], dim - 1, np.nan, "velocity is not finite"),
+               ("rho", fluid[1], None, np.nan, "density is not finite"),
+               ("p", wall[2], None, np.inf, "pressure is not finite"),
+               ("T", fluid[3], None, np.nan, "temperature is not finite"),
                ("x", fluid[2], dim - 1, np.max(upper) + 1.0, "particles left the domain"),
                ("rho", fluid[4], None, band[0] * 0.5, "density outside")]
     for name, k, d, value, expected in changes:
@@ -343,8 +353,9 @@ def test_the_guard_finds_each_kind_of_divergence_and_passes_a_sound_state(dim):
             arr[k] = value
         else:
             arr[k, d] = value
+        assert not sound(), name
         what, where = find_divergence(p, case.domain, band)
         assert what.startswith(expected) and list(where) == [k], (name, what, where)
         arr[k] = kept
-    p.x[wall[0], 0] = np.min(lower) - 1.0  # a wall particle outside the domain is no divergence
-    assert find_divergence(p, case.domain, band) is None
+    p.x[wall[0], 0] = np.min(lower) - 1.0
+    assert sound() and find_divergence(p, case.domain, band) is None

@@ -32,8 +32,8 @@ def read_table(name: str) -> np.ndarray:
 
 def read_numbers(name: str) -> dict[str, np.ndarray]:
     """Read a shipped CSV of numbers only into float columns by header name: the same values as
-    :func:`read_table`, parsed about four times faster (the measured signals of SPHERIC Test 2
-    hold 7,000-10,000 rows each)."""
+    :func:`read_table`, parsed by ``numpy.loadtxt``, faster than ``genfromtxt`` on the long
+    measured signals of SPHERIC Test 2."""
     with data_path(name).open("r", encoding="utf-8") as f:
         lines = [line for line in f if not line.startswith("#")]
     names = [n.strip() for n in lines[0].split(",")]

@@ -31,6 +31,12 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 
+def reached(t: float, target: float) -> bool:
+    """``t`` is at ``target`` or past it, to the rounding of a sum of steps (the compiled loops
+    stop a call within 1e-12 s of its end)."""
+    return t >= target * (1 - 1e-12) or target - t <= 1e-12
+
+
 @dataclass
 class TimeInterval:
     """Every ``every`` seconds of simulated time, the first at ``every``. ``land``: the loop stops
@@ -66,13 +72,13 @@ class TimeInterval:
     def due(self, sim) -> bool:
         if self.land:
             return sim.t == self.next
-        return sim.t >= self.next * (1 - 1e-12)
+        return reached(sim.t, self.next)
 
     def passed(self, sim) -> None:
         """The callback ran at ``sim.t``: the schedule moves to the time after it."""
         if self.summed:
             self.next += self.every
-            while not self.land and sim.t >= self.next * (1 - 1e-12):  # a step passed several times
+            while not self.land and reached(sim.t, self.next):  # a step passed several times
                 self.next += self.every
         elif self.land:
             self.n += 1
@@ -176,7 +182,8 @@ class Callbacks:
         return min([t_end] + [c.schedule.stop_time() for c in self.by_name.values()])
 
     def next_reach(self) -> float:
-        """The earliest time a call must stop at the first step that reaches (infinite if none)."""
+        """The earliest time a call must stop at the first step that reaches (infinite if none;
+        at most the time now where a schedule is due already, as after a resume)."""
         return min([math.inf] + [c.schedule.reach_time() for c in self.by_name.values()
                                  if hasattr(c.schedule, "reach_time")])
 

@@ -8,30 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .._jit import jit
 from ..io.run_folder import LAST_GOOD_NAME
 from ..io.snapshots import SNAPSHOT_DIR
 from ..particles import FLUID, Particles
+from .soundness import state_is_sound
 
 REPLAY_MAX_STEPS = 20_000  # a failing call is replayed step by step up to this many steps
-
-
-@jit()
-def state_is_sound(x, v, rho, p, T, kind, lower, upper, rho_lo, rho_hi):
-    """True if every value is finite, every fluid particle inside [lower, upper] and its density
-    within [rho_lo, rho_hi]: the checks of :func:`find_divergence` in one compiled pass, which
-    the NumPy ones that say what and where follow only when it fails."""
-    sound = True
-    for a in range(x.shape[0]):
-        finite = np.isfinite(rho[a]) and np.isfinite(p[a]) and np.isfinite(T[a])
-        for d in range(x.shape[1]):
-            finite = finite and np.isfinite(x[a, d]) and np.isfinite(v[a, d])
-        sound = sound and finite
-        if kind[a] == FLUID:
-            for d in range(x.shape[1]):
-                sound = sound and lower[d] <= x[a, d] <= upper[d]
-            sound = sound and rho_lo <= rho[a] <= rho_hi
-    return sound
 
 
 def find_divergence(particles: Particles, domain, density_band) -> tuple[str, np.ndarray] | None:
@@ -45,7 +27,7 @@ def find_divergence(particles: Particles, domain, density_band) -> tuple[str, np
     fluid = p.kind == FLUID
     for name, arr in (("position", p.x), ("velocity", p.v), ("density", p.rho), ("pressure", p.p),
                       ("temperature", p.T)):
-        bad = ~np.isfinite(arr if arr.ndim == 1 else arr.sum(axis=1))
+        bad = ~np.isfinite(arr) if arr.ndim == 1 else ~np.all(np.isfinite(arr), axis=1)
         if np.any(bad):
             return f"{name} is not finite", np.flatnonzero(bad)
     outside = fluid & np.any((p.x < lower) | (p.x > upper), axis=1)

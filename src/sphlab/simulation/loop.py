@@ -43,7 +43,7 @@ from ..io.atomic import atomic_write_json, atomic_write_text
 from ..io.background import OutputHooks
 from ..io.run_folder import clear_stale, default_run_dir, prepare_run_dir, remove_temporaries
 from . import checkpoints
-from .callbacks import Callbacks
+from .callbacks import Callbacks, reached as time_reached
 from .clock import StepClock
 from .errors import Diverged, Interrupted, WriteError, signal_name, writing
 from .guard import describe_divergence, find_divergence
@@ -196,6 +196,9 @@ class Simulation:
                 break
             self.t_stop = self.callbacks.next_stop(self.case.t_end)
             t_reach = self.callbacks.next_reach()
+            if time_reached(self.t, t_reach):  # due before any step (a checkpoint written before it ran)
+                self.callbacks.between_calls(self)
+                continue
             tick = time.perf_counter()
             steps, self.t, reached = self.clock.advance(self.scheme, self.particles, self.t, self.t_stop, t_reach)
             self.last_call_s = time.perf_counter() - tick

@@ -34,7 +34,8 @@ def within(metric: str, limit: float, reference: str, unit: str = "", applies=fu
 
 MEASURED = "Kleefsman et al. (2005)"
 CRITERIA = [
-    # the default run, dx = 5 cm, 6 s (its values: the first row of docs/dambreak3d.md's table)
+    # the default run, dx = 5 cm, 6 s (set from its values with the quintic spline, the first row of
+    # docs/dambreak3d.md's second table; the Wendland kernel's, the first table's, are within them)
     within("nrmse_H1", 0.14, f"{MEASURED}, H1"),
     within("nrmse_H2", 0.13, f"{MEASURED}, H2"),
     within("nrmse_H3", 0.18, f"{MEASURED}, H3"),

@@ -11,8 +11,8 @@ preset of the 2D dam break: the predictor-corrector, density diffusion (Fourtaka
 an artificial kinematic viscosity of about alpha h c0 / 10 = 0.016 m^2/s at dx = 0.05 m, which
 slows the front: docs/dambreak3d.md); the Wendland C2 kernel at h = 1.3 dx (support 2.6 dx, the
 kernel and h of PySPH's dam_break_3d: against the quintic spline at h = dx, sphlab's 3D kernel
-elsewhere, a third fewer neighbours and steps 1.3 times longer, and closer to the measurements on
-the box's front face, docs/dambreak3d.md); c0 = 10 sqrt(2 g H) (H = 0.55 m, the column).
+elsewhere, a third fewer neighbours and steps 1.3 times longer; docs/dambreak3d.md compares the
+two with the measurements); c0 = 10 sqrt(2 g H) (H = 0.55 m, the column).
 
 Each axis of the tank, the column and the box is split into whole cells of a spacing within
 half a cell of ``geometry.dx`` (3.22 m at dx = 0.04 m: 80 cells of 0.04025 m), so that every
@@ -25,8 +25,9 @@ P1-P4 on the front face (z = 0.021, 0.061, 0.101, 0.141), P5-P8 on the top (x = 
 either side of it: less than a particle spacing at the default dx = 5 cm, about one at 3 cm).
 Every 1 ms of simulated time into ``probes/heights.csv`` and ``probes/pressures.csv``, each row
 read at the first step that reaches its millisecond (its ``t``, less than one step after it): a
-step cut to land on every millisecond would add a step in most of them (a CFL step of 0.2-0.5
-ms), and a reading a fraction of a step late moves a 10 ms mean by less than the step itself.
+step cut to land on every millisecond would add a step in most of them (the CFL step is a
+fraction of a millisecond), and a reading a fraction of a step late moves a 10 ms mean by less
+than the step itself.
 """
 
 from __future__ import annotations
@@ -85,9 +86,9 @@ AUTO_KERNEL = "wendland_c2"
 AUTO_SUPPORT_DX = 2.6
 """``physics.kernel = "auto"``: the Wendland C2 kernel (Wendland 1995) at h = 1.3 dx, as PySPH's
 dam_break_3d runs it (``hdx = 1.3``, its Wendland kernel). Against the quintic spline at h = dx
-(the 3D kernel of the other cases): fewer neighbours (a support of 2.6 dx, not 3 dx), longer
-steps (the CFL step grows with h), the heights as close to the measurements and the front face
-closer (docs/dambreak3d.md, "The kernel")."""
+(the 3D kernel of the other cases): fewer neighbours (a support of 2.6 dx, not 3 dx) and longer
+steps (the CFL step grows with h); docs/dambreak3d.md ("The kernel") compares the two with the
+measurements."""
 
 
 def with_auto_kernel(params: dict[str, Any]) -> dict[str, Any]:
