@@ -178,8 +178,9 @@ def case_files(draw) -> str | bytes:
 
 @pytest.fixture(scope="module")
 def stub_stepping():
-    """Compiled stepping replaced by a jump to the target time (the state stays as it is)."""
-    def jump(self, particles, t, t_stop, max_steps):
+    """Compiled stepping replaced by a jump to the target time (the state stays as it is; a time
+    to reach on the way is passed, as a long step would)."""
+    def jump(self, particles, t, t_stop, max_steps, t_reach=None):
         return max_steps, t_stop
 
     mp = pytest.MonkeyPatch()
