@@ -151,8 +151,8 @@ def test_a_callbacks_state_and_schedule_survive_a_kill_and_a_resume(tmp_path):
     assert 0 < len(first.times) < len(whole.times)
     again = Counter()
     # a callback new at the resume, on times that stop the calls where they reach them: its times
-    # before the resume are due at once (they once ended the run with "no progress"), then one
-    # at each later multiple of 4 ms; it changes no bit either
+    # before the resume are due at once, before any call (a call asked to reach a time already
+    # reached would take no step), then one at each later multiple of 4 ms; it changes no bit either
     reaching = Counter()
     resumed = sphlab.resume(tmp_path / "split", callbacks=[("counter", again, TimeInterval(0.005)),
                                                            ("reaching", reaching, TimeInterval(0.004, land=False,
