@@ -45,10 +45,7 @@ class StepClock:
         the new time, t_stop reached)."""
         if self.dt_fixed > 0:
             return self._advance_fixed(scheme, particles, t_stop, t_reach)
-        if t_reach < math.inf:
-            steps, t = scheme.advance(particles, t, t_stop, self.steps_per_call, t_reach=t_reach)
-        else:
-            steps, t = scheme.advance(particles, t, t_stop, self.steps_per_call)
+        steps, t = scheme.advance(particles, t, t_stop, self.steps_per_call, t_reach=t_reach)
         steps, t = int(steps), float(t)
         reached = t_stop - t <= 1e-12
         if steps == 0 and not reached and not scheme.finished:
